@@ -1,0 +1,9 @@
+# Parameters of arm_simulator (velocity-controlled 3R plant).
+arm_simulator:
+  ros__parameters:
+    joint_names: [joint1, joint2, joint3]
+    joint_convention: absolute
+    link_lengths: [1.0, 1.0, 1.0]   # m
+    rate_hz: 100.0
+    command_timeout: 0.1            # s
+    initial_positions: [0.2, 0.9, -0.6]  # rad

@@ -1,0 +1,203 @@
+"""``kinematics_node``: task values, task errors and singularity monitoring of the 3R arm.
+
+For every ``joint_states`` message it publishes the end-effector position, the height of the
+tip of link ``height_link``, the task errors (reference minus actual), the singularity flags and
+margins (see ``robotics2_ros.singularity``), all stamped with the input stamp; and, at
+``diagnostics_rate_hz`` or at once when the level changes, a DiagnosticArray on /diagnostics:
+OK, WARN when a margin is below ``warn_threshold``, ERROR when a flag is raised (margin below
+``singular_threshold``).
+"""
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PointStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray, UInt8MultiArray
+
+from robotics2_ros.node_params import declare_parameters, ParameterSpec
+from robotics2_ros.node_runtime import main_for, ThrottledLog
+from robotics2_ros.planar_arm import CONVENTIONS, PlanarArm
+from robotics2_ros.ros_conversions import (
+    diagnostic_status, float64_array, InputError, JointStateReader, read_finite, uint8_array)
+from robotics2_ros.singularity import analyze, FLAG_LABELS, MARGIN_LABELS
+from robotics2_ros.tasks import seed_tasks, TaskStack
+
+QOS_DEPTH = 10
+ERROR_LABELS = ('e_px', 'e_py', 'e_ya')
+
+
+def arm_parameter_specs():
+    """Geometry and joint-naming parameters shared by the 3R nodes."""
+    return [
+        ParameterSpec('joint_names', ['joint1', 'joint2', 'joint3'],
+                      'joints matched by name in joint_states, base to tip', read_only=True),
+        ParameterSpec('joint_convention', 'absolute',
+                      'absolute: link angles from x0 (seed); relative: DH joint angles',
+                      choices=CONVENTIONS, read_only=True),
+        ParameterSpec('link_lengths', [1.0, 1.0, 1.0], 'link lengths, base to tip', unit='m',
+                      low=0.0, low_open=True, read_only=True),
+        ParameterSpec('height_link', 2, 'link whose tip height is the secondary task y_a',
+                      low=1, high=16, read_only=True),
+    ]
+
+
+def check_arm_parameters(values: dict):
+    """Cross-check the arm parameters: one name per link, height_link within the arm."""
+    n = len(values['link_lengths'])
+    if len(values['joint_names']) != n:
+        return (f'joint_names has {len(values["joint_names"])} entries but link_lengths has '
+                f'{n}: give one name per link')
+    if len(set(values['joint_names'])) != n:
+        return f'joint_names {values["joint_names"]} has duplicates'
+    if not 1 <= values['height_link'] <= n:
+        return f'height_link = {values["height_link"]} must be between 1 and {n}'
+    return None
+
+
+PARAMETERS = arm_parameter_specs() + [
+    ParameterSpec('singular_threshold', 1e-3,
+                  'a margin below this raises its singularity flag (ERROR)', unit='m/rad',
+                  low=0.0, low_open=True, high=1.0),
+    ParameterSpec('warn_threshold', 0.05, 'a margin below this is reported as WARN',
+                  unit='m/rad', low=0.0, low_open=True, high=10.0),
+    ParameterSpec('diagnostics_rate_hz', 1.0, 'rate of /diagnostics updates', unit='Hz',
+                  low=0.0, low_open=True, high=100.0),
+    ParameterSpec('frame_id', 'base_link', 'frame of ee_position (the arm base frame)'),
+]
+
+
+def _cross_check(values):
+    reason = check_arm_parameters(values)
+    if reason:
+        return reason
+    if values['warn_threshold'] < values['singular_threshold']:
+        return (f'warn_threshold = {values["warn_threshold"]} must be >= singular_threshold '
+                f'= {values["singular_threshold"]}')
+    return None
+
+
+class KinematicsNode(Node):
+    """Publishes task values, errors, singularity flags/margins and diagnostics of the arm."""
+
+    def __init__(self):
+        super().__init__('kinematics')
+        self.params = declare_parameters(self, PARAMETERS, _cross_check)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
+        p = self.params
+        arm = PlanarArm(tuple(p['link_lengths']))
+        self.stack = TaskStack(arm, seed_tasks(arm, p['height_link']), p['joint_convention'])
+        self.reader = JointStateReader(p['joint_names'])
+        self.log = ThrottledLog(self.get_logger())
+        self.ee_reference = None
+        self.height_reference = None
+        self.last_report = None
+        self.last_level = None
+
+        self.pub_ee = self.create_publisher(PointStamped, 'ee_position', QOS_DEPTH)
+        self.pub_height = self.create_publisher(Float64, 'second_link_height', QOS_DEPTH)
+        self.pub_errors = self.create_publisher(Float64MultiArray, 'task_errors', QOS_DEPTH)
+        self.pub_flags = self.create_publisher(UInt8MultiArray, 'singularity_flags', QOS_DEPTH)
+        self.pub_margins = self.create_publisher(
+            Float64MultiArray, 'singularity_margins', QOS_DEPTH)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', QOS_DEPTH)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, QOS_DEPTH)
+        self.create_subscription(PointStamped, 'ee_position_reference', self._on_ee_reference,
+                                 QOS_DEPTH)
+        self.create_subscription(Float64, 'second_link_height_reference',
+                                 self._on_height_reference, QOS_DEPTH)
+        self.diag_timer = self.create_timer(1.0 / p['diagnostics_rate_hz'],
+                                            self._publish_diagnostics)
+        self.get_logger().info(
+            f'kinematics ready: joints {list(self.reader.joint_names)} '
+            f'({p["joint_convention"]}), link lengths {p["link_lengths"]} m, '
+            f'singular below {p["singular_threshold"]:g}, warn below {p["warn_threshold"]:g}')
+
+    def _on_parameters_set(self, params):
+        for param in params:
+            self.params[param.name] = param.value
+            if param.name == 'diagnostics_rate_hz':
+                self.diag_timer.timer_period_ns = int(1e9 / param.value)
+
+    def _on_ee_reference(self, msg):
+        try:
+            self.ee_reference = read_finite((msg.point.x, msg.point.y), 'ee_position_reference')
+        except InputError as err:
+            self.log.warn('ee_reference', f'dropped: {err}')
+
+    def _on_height_reference(self, msg):
+        try:
+            self.height_reference = float(read_finite((msg.data,),
+                                                      'second_link_height_reference')[0])
+        except InputError as err:
+            self.log.warn('height_reference', f'dropped: {err}')
+
+    def _on_joint_states(self, msg):
+        try:
+            q, _ = self.reader.read(msg)
+        except InputError as err:
+            self.log.warn('joint_states', f'joint_states dropped: {err}')
+            return
+        q_abs = self.stack.absolute(q)
+        ee_task, height_task = self.stack.tasks
+        p = ee_task.value(q_abs)
+        ya = float(height_task.value(q_abs)[0])
+        report = analyze(ee_task.jacobian(q_abs), height_task.jacobian(q_abs), q_abs,
+                         self.params['singular_threshold'])
+        self.last_report = report
+
+        point = PointStamped()
+        point.header.stamp = msg.header.stamp
+        point.header.frame_id = self.params['frame_id']
+        point.point.x, point.point.y = float(p[0]), float(p[1])
+        self.pub_ee.publish(point)
+        self.pub_height.publish(Float64(data=ya))
+        errors = [math.nan, math.nan, math.nan]
+        if self.ee_reference is not None:
+            errors[0:2] = (self.ee_reference - p).tolist()
+        if self.height_reference is not None:
+            errors[2] = self.height_reference - ya
+        self.pub_errors.publish(float64_array(errors, ERROR_LABELS))
+        self.pub_flags.publish(uint8_array(report.flags(), FLAG_LABELS))
+        self.pub_margins.publish(float64_array(report.margins(), MARGIN_LABELS))
+        if self._level(report) != self.last_level:
+            self._publish_diagnostics()
+
+    def _level(self, report):
+        if report.ee_singular or report.height_singular or report.algorithmic_singular:
+            return DiagnosticStatus.ERROR
+        margins = (report.sigma_min_j1, report.norm_j2, report.sigma_j2p1)
+        if min(margins) < self.params['warn_threshold']:
+            return DiagnosticStatus.WARN
+        return DiagnosticStatus.OK
+
+    def _publish_diagnostics(self):
+        report = self.last_report
+        name = f'{self.get_fully_qualified_name()}: singularities'
+        if report is None:
+            status = diagnostic_status(name, 'planar_3r_arm', DiagnosticStatus.STALE,
+                                       'no joint_states received yet', {})
+        else:
+            level = self._level(report)
+            self.last_level = level
+            raised = [label for label, flag in zip(FLAG_LABELS[:4], report.flags()[:4]) if flag]
+            text = {DiagnosticStatus.OK: 'no singularity near',
+                    DiagnosticStatus.WARN: 'close to a singularity',
+                    DiagnosticStatus.ERROR: 'singular: ' + ', '.join(raised)}[level]
+            values = dict(zip(MARGIN_LABELS, report.margins()))
+            values.update(zip(FLAG_LABELS, report.flags()))
+            status = diagnostic_status(name, 'planar_3r_arm', level, text, values)
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(array)
+
+    def on_shutdown(self):
+        """Nothing to stop: the node only reports."""
+
+
+main = main_for(KinematicsNode, 'kinematics')
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,234 @@
+"""Declarative ROS parameters: one table per node gives declaration, validation and docs.
+
+Each node lists ``ParameterSpec`` entries.  ``declare_parameters`` declares them with a
+``ParameterDescriptor`` (description with unit, range text, read-only where structural) and
+installs an on-set callback that only *checks* values (type, range, choices, length,
+finiteness) and returns ``SetParametersResult(successful, reason)``; applying a change is the
+node's business (post-set callback).  Values loaded from YAML at start-up go through the same
+check: a bad one raises ``ConfigurationError`` naming the parameter and the accepted range, so
+the node exits non-zero instead of running half-configured.  The same table renders the README's
+parameter tables (``markdown_table``), and a test keeps the two in step.
+"""
+
+from dataclasses import dataclass
+import math
+from typing import Any, Callable, Optional, Sequence
+
+from rcl_interfaces.msg import (
+    FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
+from rclpy.exceptions import ParameterException
+
+
+class ConfigurationError(RuntimeError):
+    """A parameter value the node cannot run with (start-up)."""
+
+
+_TYPES = {
+    bool: ParameterType.PARAMETER_BOOL,
+    int: ParameterType.PARAMETER_INTEGER,
+    float: ParameterType.PARAMETER_DOUBLE,
+    str: ParameterType.PARAMETER_STRING,
+}
+_ARRAY_TYPES = {
+    float: ParameterType.PARAMETER_DOUBLE_ARRAY,
+    str: ParameterType.PARAMETER_STRING_ARRAY,
+    int: ParameterType.PARAMETER_INTEGER_ARRAY,
+}
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One parameter: its default, meaning, unit and accepted values.
+
+    Attributes:
+        name: parameter name.
+        default: default value; its Python type fixes the ROS type (a list: an array of
+            ``item_type``).
+        description: what it does, for people (``ros2 param describe``).
+        unit: physical unit, '' if none.
+        low, high: accepted closed range for numbers (or for every array element).
+        low_open: if True the lower bound is excluded (``> low``).
+        choices: accepted values for strings.
+        length: required array length (None: any non-empty length).
+        read_only: structural parameters that cannot change while running.
+        item_type: element type of an array parameter (default from the first element).
+        check_fn: extra check returning an error text or None.
+
+    """
+
+    name: str
+    default: Any
+    description: str
+    unit: str = ''
+    low: Optional[float] = None
+    high: Optional[float] = None
+    low_open: bool = False
+    choices: Optional[Sequence[str]] = None
+    length: Optional[int] = None
+    read_only: bool = False
+    item_type: Optional[type] = None
+    check_fn: Optional[Callable[[Any], Optional[str]]] = None
+
+    @property
+    def is_array(self) -> bool:
+        """True for array parameters."""
+        return isinstance(self.default, (list, tuple))
+
+    @property
+    def element_type(self) -> type:
+        """Python type of the value (of each element for arrays)."""
+        if self.is_array:
+            return self.item_type or type(self.default[0])
+        return type(self.default)
+
+    @property
+    def ros_type(self) -> int:
+        """rcl_interfaces ParameterType of this parameter."""
+        table = _ARRAY_TYPES if self.is_array else _TYPES
+        return table[self.element_type]
+
+    def accepted(self) -> str:
+        """Human-readable accepted values, e.g. '> 0' or 'one of a, b'."""
+        parts = []
+        if self.choices:
+            parts.append('one of ' + ', '.join(self.choices))
+        if self.low is not None or self.high is not None:
+            lo = '' if self.low is None else (
+                f'> {self.low:g}' if self.low_open else f'>= {self.low:g}')
+            hi = '' if self.high is None else f'<= {self.high:g}'
+            bound = ' and '.join(p for p in (lo, hi) if p)
+            parts.append(('each ' if self.is_array else '') + bound)
+        if self.length is not None:
+            parts.append(f'{self.length} entries')
+        return '; '.join(parts) if parts else 'any'
+
+    def descriptor(self) -> ParameterDescriptor:
+        """ROS descriptor: type, description with unit, constraints text, ranges, read-only."""
+        unit = f' [{self.unit}]' if self.unit else ''
+        desc = ParameterDescriptor(
+            name=self.name, type=self.ros_type, description=self.description + unit,
+            additional_constraints=self.accepted(), read_only=self.read_only)
+        closed = not self.low_open and self.low is not None and self.high is not None
+        if closed and not self.is_array:
+            if self.element_type is float:
+                desc.floating_point_range = [FloatingPointRange(
+                    from_value=float(self.low), to_value=float(self.high), step=0.0)]
+            elif self.element_type is int:
+                desc.integer_range = [IntegerRange(
+                    from_value=int(self.low), to_value=int(self.high), step=0)]
+        return desc
+
+    def check(self, value) -> Optional[str]:
+        """Return why ``value`` is not acceptable, or None if it is."""
+        values = list(value) if self.is_array else [value]
+        if self.is_array and not values:
+            return f'{self.name} must not be empty'
+        if self.length is not None and len(values) != self.length:
+            return f'{self.name} has {len(values)} entries, accepted: {self.accepted()}'
+        for item in values:
+            if self.element_type in (float, int) and (isinstance(item, bool) or not isinstance(
+                    item, (int, float))):
+                return f'{self.name} = {value!r} is not a number'
+            if self.element_type in (float, int) and not math.isfinite(item):
+                return f'{self.name} = {value!r} is not finite, accepted: {self.accepted()}'
+            if self.choices and item not in self.choices:
+                return f'{self.name} = {item!r} is not accepted: {self.accepted()}'
+            if self.low is not None and (item <= self.low if self.low_open else item < self.low):
+                return f'{self.name} = {value!r} is out of range, accepted: {self.accepted()}'
+            if self.high is not None and item > self.high:
+                return f'{self.name} = {value!r} is out of range, accepted: {self.accepted()}'
+        if self.check_fn is not None:
+            reason = self.check_fn(value)
+            if reason:
+                return f'{self.name} = {value!r}: {reason}'
+        return None
+
+
+def declare_parameters(node, specs: Sequence[ParameterSpec],
+                       cross_check: Optional[Callable[[dict], Optional[str]]] = None) -> dict:
+    """Declare ``specs`` on ``node`` with validation; return {name: value}.
+
+    Args:
+        node: the rclpy node.
+        specs: the node's parameter table.
+        cross_check: optional check of the values taken together (after a change), returning
+            an error text or None; e.g. that joint_names and link_lengths have one length.
+
+    Raises:
+        ConfigurationError: a start-up value (from YAML or --ros-args -p) is refused.
+
+    """
+    by_name = {s.name: s for s in specs}
+    current = {}
+
+    def on_set(params):
+        proposed = dict(current)
+        for param in params:
+            spec = by_name.get(param.name)
+            if spec is None:
+                continue
+            reason = spec.check(_python_value(param.value))
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+            proposed[param.name] = _python_value(param.value)
+        if cross_check is not None and len(proposed) == len(by_name):
+            reason = cross_check(proposed)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True, reason='')
+
+    def post_set(params):
+        for param in params:
+            if param.name in by_name:
+                current[param.name] = _python_value(param.value)
+
+    node.add_on_set_parameters_callback(on_set)
+    node.add_post_set_parameters_callback(post_set)
+    values = {}
+    for spec in specs:
+        try:
+            param = node.declare_parameter(spec.name, _ros_default(spec), spec.descriptor())
+        except ParameterException as err:
+            raise ConfigurationError(
+                f'parameter {spec.name}: {err}; accepted: {spec.accepted()}') from err
+        except Exception as err:  # rclpy raises TypeError-like errors for wrong YAML types
+            raise ConfigurationError(
+                f'parameter {spec.name} has the wrong type ({err}); expected '
+                f'{_type_name(spec)}, accepted: {spec.accepted()}') from err
+        values[spec.name] = _python_value(param.value)
+    current.update(values)
+    if cross_check is not None:
+        reason = cross_check(values)
+        if reason:
+            raise ConfigurationError(reason)
+    return values
+
+
+def _ros_default(spec: ParameterSpec):
+    if spec.is_array:
+        return [spec.element_type(v) for v in spec.default]
+    return spec.default
+
+
+def _python_value(value):
+    # Array parameters come back as array.array or lists; hand nodes plain lists.
+    if hasattr(value, 'tolist') and not isinstance(value, (str, bytes)):
+        return value.tolist()
+    return list(value) if isinstance(value, (tuple,)) else value
+
+
+def _type_name(spec: ParameterSpec) -> str:
+    name = spec.element_type.__name__
+    name = {'float': 'double', 'str': 'string', 'int': 'integer', 'bool': 'bool'}[name]
+    return f'{name} array' if spec.is_array else name
+
+
+def markdown_table(specs: Sequence[ParameterSpec]) -> str:
+    """Render specs as the README's parameter table rows (name, default, unit, accepted)."""
+    lines = ['| parameter | default | unit | accepted | meaning |', '|---|---|---|---|---|']
+    for s in specs:
+        default = list(s.default) if s.is_array else s.default
+        ro = ' (read-only)' if s.read_only else ''
+        lines.append(f'| `{s.name}` | `{default}` | {s.unit or "-"} | {s.accepted()} | '
+                     f'{s.description}{ro} |')
+    return '\n'.join(lines)

@@ -1,0 +1,114 @@
+"""What every node's ``main`` shares: clean start-up failure, Ctrl-C/SIGTERM, throttled logs.
+
+rclpy's own signal handlers shut the context down at the first Ctrl-C, after which a node can
+no longer publish; a controller must still send its final zero command.  So ``run`` installs
+Python handlers for SIGINT and SIGTERM that only set a flag, spins in short slices, and when
+the flag is set calls the node's ``on_shutdown()`` (publish zeros, close a bag) while the
+context is still alive, then destroys the node and shuts rclpy down.  No traceback is printed.
+"""
+
+import signal
+import sys
+import time
+from typing import Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+
+from robotics2_ros.node_params import ConfigurationError
+
+#: Longest time a stop request waits before the spin loop notices it [s].
+SPIN_SLICE = 0.05
+
+
+class StopRequested:
+    """Set by SIGINT/SIGTERM; polled by the spin loop."""
+
+    def __init__(self):
+        self.signal = None
+
+    def __call__(self, signum, _frame):
+        self.signal = signum
+
+    def __bool__(self):
+        return self.signal is not None
+
+
+def run(node_factory: Callable, name: str, args=None) -> int:
+    """Build the node, spin until Ctrl-C/SIGTERM/shutdown, shut down cleanly; return exit code.
+
+    Exit codes: 0 normal stop, 2 invalid configuration (logged as an error naming the
+    parameter), 1 unexpected error.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopRequested()
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    node = None
+    code = 0
+    executor = SingleThreadedExecutor()
+    try:
+        node = node_factory()
+        executor.add_node(node)
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_SLICE)
+            if getattr(node, 'finished', False):
+                break
+        code = getattr(node, 'exit_code', 0)
+    except ConfigurationError as err:
+        rclpy.logging.get_logger(name).error(f'invalid configuration: {err}')
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            try:
+                node.on_shutdown()
+            except Exception as err:  # shutdown must go on whatever a hook does
+                node.get_logger().error(f'shutdown hook failed: {err}')
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown()
+    return code
+
+
+def main_for(node_class, name: str):
+    """Return a console-script ``main(args=None)`` that runs ``node_class``."""
+    def main(args=None):
+        sys.exit(run(node_class, name, args=args))
+    return main
+
+
+class ThrottledLog:
+    """Log a problem at once, then at most once per ``period`` per key, counting repeats.
+
+    rclpy's ``throttle_duration_sec`` throttles per call site, so two different problems
+    logged from one place would hide each other; this keys on the problem instead.
+    """
+
+    def __init__(self, logger, period: float = 2.0):
+        self.logger = logger
+        self.period = period
+        self._last = {}
+        self._suppressed = {}
+
+    def warn(self, key: str, message: str) -> None:
+        """Warn about ``key`` with ``message`` unless it was reported less than a period ago."""
+        self._emit(self.logger.warning, key, message)
+
+    def error(self, key: str, message: str) -> None:
+        """Like ``warn`` at ERROR level."""
+        self._emit(self.logger.error, key, message)
+
+    def _emit(self, log, key, message):
+        now = time.monotonic()
+        last = self._last.get(key)
+        if last is not None and now - last < self.period:
+            self._suppressed[key] = self._suppressed.get(key, 0) + 1
+            return
+        repeats = self._suppressed.pop(key, 0)
+        suffix = f' ({repeats} more since the last report)' if repeats else ''
+        log(message + suffix)
+        self._last[key] = now

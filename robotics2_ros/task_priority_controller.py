@@ -1,0 +1,264 @@
+"""``task_priority_controller``: desired task velocities -> joint velocity commands.
+
+For every ``joint_states`` message it solves the velocity-level inverse kinematics with the
+chosen ``method`` and publishes ``joint_velocity_commands`` (Float64MultiArray in
+``joint_names`` order, the ros2_control forward-command convention, so it can be remapped onto
+``/velocity_controller/commands``).  Task velocities are the fresh desired velocities plus, when
+``feedback_gains`` are non-zero and ``task_errors`` are fresh, K e (closed-loop CLIK).
+
+Safety rules: a desired velocity older than ``command_timeout`` (by receipt time, and by header
+stamp when it has one) counts as zero; a header stamp further than ``command_timeout`` in the
+future is refused; non-finite or malformed input is dropped with a throttled warning; the
+command is scaled uniformly (direction kept) when a joint would exceed
+``joint_velocity_limit``; a watchdog publishes zeros while joint_states are missing; a zero
+command goes out on shutdown.
+"""
+
+import math
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import TwistStamped
+import numpy as np
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+
+from robotics2_ros.kinematics_node import arm_parameter_specs, check_arm_parameters
+from robotics2_ros.node_params import declare_parameters, ParameterSpec
+from robotics2_ros.node_runtime import main_for, ThrottledLog
+from robotics2_ros.planar_arm import PlanarArm
+from robotics2_ros.ros_conversions import (
+    diagnostic_status, float64_array, InputError, is_zero_stamp, JointStateReader, read_finite)
+from robotics2_ros.singularity import analyze
+from robotics2_ros.tasks import seed_tasks, TaskStack
+from robotics2_ros.velocity_ik import make_solver, robust_solver, scale_to_limit
+
+QOS_DEPTH = 10
+METHODS = ('task_priority', 'task_priority_alpha', 'robust', 'extended')
+
+PARAMETERS = arm_parameter_specs() + [
+    ParameterSpec('method', 'task_priority',
+                  'inverse kinematics: task_priority (eq. 4), task_priority_alpha, robust '
+                  '(damped, bounded), extended (J_E inverse, for comparison)', choices=METHODS),
+    ParameterSpec('feedback_gains', [0.0, 0.0, 0.0],
+                  'closed-loop gains K on task_errors (e_px, e_py, e_ya); 0 = feed-forward',
+                  unit='1/s', low=0.0, high=1000.0, length=3),
+    ParameterSpec('joint_velocity_limit', 2.0,
+                  'max |joint velocity|; larger commands are scaled uniformly', unit='rad/s',
+                  low=0.0, low_open=True, high=100.0),
+    ParameterSpec('command_timeout', 0.1,
+                  'desired velocities and task errors older than this count as zero',
+                  unit='s', low=0.0, low_open=True, high=10.0),
+    ParameterSpec('robust_threshold', 0.1,
+                  'robust: sigma(J2 P1) below which damping starts (damping max = threshold)',
+                  unit='m/rad', low=0.0, low_open=True, high=10.0),
+    ParameterSpec('watchdog_rate_hz', 20.0,
+                  'rate at which zeros are sent while joint_states are missing', unit='Hz',
+                  low=0.0, low_open=True, high=1000.0),
+    ParameterSpec('diagnostics_rate_hz', 1.0, 'rate of /diagnostics updates', unit='Hz',
+                  low=0.0, low_open=True, high=100.0),
+]
+
+
+class _TimedInput:
+    """Latest value of an input with its receipt time (monotonic) and header stamp."""
+
+    def __init__(self):
+        self.value = None
+        self.received = -math.inf
+        self.stamp = None  # rclpy Time, None when the message had no (or a zero) stamp
+
+    def set(self, value, stamp=None):
+        self.value = value
+        self.received = time.monotonic()
+        self.stamp = stamp
+
+    def fresh(self, timeout, now) -> bool:
+        if self.value is None or time.monotonic() - self.received > timeout:
+            return False
+        if self.stamp is not None and (now - self.stamp).nanoseconds * 1e-9 > timeout:
+            return False
+        return True
+
+
+class TaskPriorityController(Node):
+    """Turns desired end-effector and link-height velocities into joint velocity commands."""
+
+    def __init__(self):
+        super().__init__('task_priority_controller')
+        self.params = declare_parameters(self, PARAMETERS, check_arm_parameters)
+        p = self.params
+        arm = PlanarArm(tuple(p['link_lengths']))
+        self.stack = TaskStack(arm, seed_tasks(arm, p['height_link']), p['joint_convention'])
+        self.reader = JointStateReader(p['joint_names'])
+        self.n = arm.num_joints
+        self.zero = [0.0] * self.n
+        self.log = ThrottledLog(self.get_logger())
+        self.solver = self._make_solver(p)
+        self.ee_velocity = _TimedInput()
+        self.height_rate = _TimedInput()
+        self.task_errors = _TimedInput()
+        self.last_joint_states = -math.inf
+        self.watchdog_active = False
+        self.last_margins = None
+        self.last_scale = 1.0
+        self.last_solution = None
+
+        self.pub_cmd = self.create_publisher(
+            Float64MultiArray, 'joint_velocity_commands', QOS_DEPTH)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', QOS_DEPTH)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, QOS_DEPTH)
+        self.create_subscription(TwistStamped, 'ee_velocity_desired', self._on_ee_velocity,
+                                 QOS_DEPTH)
+        self.create_subscription(Float64, 'second_link_height_rate_desired',
+                                 self._on_height_rate, QOS_DEPTH)
+        self.create_subscription(Float64MultiArray, 'task_errors', self._on_task_errors,
+                                 QOS_DEPTH)
+        self.watchdog = self.create_timer(1.0 / p['watchdog_rate_hz'], self._on_watchdog)
+        self.diag_timer = self.create_timer(1.0 / p['diagnostics_rate_hz'],
+                                            self._publish_diagnostics)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
+        self.get_logger().info(
+            f'controller ready: method {p["method"]}, joints {list(self.reader.joint_names)} '
+            f'({p["joint_convention"]}), limit {p["joint_velocity_limit"]:g} rad/s, '
+            f'command timeout {p["command_timeout"]:g} s')
+
+    def _make_solver(self, p):
+        if p['method'] == 'robust':
+            return robust_solver(threshold=p['robust_threshold'],
+                                 max_damping=p['robust_threshold'],
+                                 max_joint_speed=p['joint_velocity_limit'])
+        return make_solver(p['method'])
+
+    def _on_parameters_set(self, params):
+        for param in params:
+            value = param.value
+            self.params[param.name] = value.tolist() if hasattr(value, 'tolist') else value
+        names = {param.name for param in params}
+        if names & {'method', 'robust_threshold', 'joint_velocity_limit'}:
+            self.solver = self._make_solver(self.params)
+            self.get_logger().info(f'method is now {self.params["method"]}')
+        if 'watchdog_rate_hz' in names:
+            self.watchdog.timer_period_ns = int(1e9 / self.params['watchdog_rate_hz'])
+        if 'diagnostics_rate_hz' in names:
+            self.diag_timer.timer_period_ns = int(1e9 / self.params['diagnostics_rate_hz'])
+
+    # Inputs -------------------------------------------------------------------------------
+
+    def _stamp_or_none(self, header, topic):
+        """Header stamp as rclpy Time; None if unset; InputError if in the future."""
+        if is_zero_stamp(header.stamp):
+            return None
+        stamp = Time.from_msg(header.stamp, clock_type=self.get_clock().clock_type)
+        ahead = (stamp - self.get_clock().now()).nanoseconds * 1e-9
+        if ahead > self.params['command_timeout']:
+            raise InputError(f'{topic} stamp is {ahead:.3f} s in the future')
+        return stamp
+
+    def _on_ee_velocity(self, msg):
+        try:
+            v = read_finite((msg.twist.linear.x, msg.twist.linear.y), 'ee_velocity_desired')
+            self.ee_velocity.set(v, self._stamp_or_none(msg.header, 'ee_velocity_desired'))
+        except InputError as err:
+            self.log.warn('ee_velocity', f'ee_velocity_desired dropped: {err}')
+
+    def _on_height_rate(self, msg):
+        try:
+            self.height_rate.set(read_finite((msg.data,), 'second_link_height_rate_desired'))
+        except InputError as err:
+            self.log.warn('height_rate', f'second_link_height_rate_desired dropped: {err}')
+
+    def _on_task_errors(self, msg):
+        # NaN entries mean "no reference yet" (kinematics node): they count as zero error.
+        data = np.asarray(msg.data, dtype=float)
+        if data.shape != (3,) or np.any(np.isinf(data)):
+            self.log.warn('task_errors', f'task_errors dropped: expected 3 finite or NaN '
+                          f'entries, got {data.tolist()}')
+            return
+        self.task_errors.set(np.nan_to_num(data, nan=0.0))
+
+    # Control ------------------------------------------------------------------------------
+
+    def _task_velocities(self):
+        timeout = self.params['command_timeout']
+        now = self.get_clock().now()
+        v = self.ee_velocity.value if self.ee_velocity.fresh(timeout, now) else np.zeros(2)
+        ydot = self.height_rate.value if self.height_rate.fresh(timeout, now) else np.zeros(1)
+        gains = self.params['feedback_gains']
+        if any(gains) and self.task_errors.fresh(timeout, now):
+            feedback = np.asarray(gains) * self.task_errors.value
+            v = v + feedback[:2]
+            ydot = ydot + feedback[2:]
+        return v, ydot
+
+    def _on_joint_states(self, msg):
+        try:
+            q, _ = self.reader.read(msg)
+        except InputError as err:
+            self.log.warn('joint_states', f'joint_states dropped: {err}')
+            return
+        self.last_joint_states = time.monotonic()
+        self.watchdog_active = False
+        v, ydot = self._task_velocities()
+        j1, j2 = self.stack.jacobians(q)
+        solution = self.solver.solve([j1, j2], [v, ydot])
+        qdot, scale = scale_to_limit(solution.qdot, self.params['joint_velocity_limit'])
+        if not np.all(np.isfinite(qdot)):  # never expected; never commanded either
+            self.log.error('nonfinite', f'solver produced {qdot.tolist()}; sending zeros')
+            qdot = np.zeros(self.n)
+        self.last_scale = min(scale, min(solution.task_scale))
+        self.last_solution = solution
+        self.last_q = q
+        self.pub_cmd.publish(float64_array(qdot))
+
+    def _on_watchdog(self):
+        if time.monotonic() - self.last_joint_states <= self.params['command_timeout']:
+            return
+        if not self.watchdog_active and self.last_joint_states > -math.inf:
+            self.log.warn('watchdog', 'joint_states stopped: commanding zero velocity')
+        self.watchdog_active = True
+        self.pub_cmd.publish(float64_array(self.zero))
+
+    def _publish_diagnostics(self):
+        timeout = self.params['command_timeout']
+        now = self.get_clock().now()
+        stale = [name for name, inp in (('ee_velocity_desired', self.ee_velocity),
+                                        ('second_link_height_rate_desired', self.height_rate))
+                 if not inp.fresh(timeout, now)]
+        if self.watchdog_active or self.last_joint_states == -math.inf:
+            stale.insert(0, 'joint_states')
+        values = {'method': self.params['method'], 'saturating': self.last_scale < 1.0,
+                  'velocity_scale': float(self.last_scale),
+                  'stale_inputs': ','.join(stale) or 'none'}
+        if self.last_solution is not None:
+            q_abs = self.stack.absolute(self.last_q)
+            ee, height = self.stack.tasks
+            report = analyze(ee.jacobian(q_abs), height.jacobian(q_abs), q_abs)
+            values.update(sigma_min_j1=report.sigma_min_j1, norm_j2=report.norm_j2,
+                          det_je=report.det_je, sigma_j2p1=report.sigma_j2p1)
+        if 'joint_states' in stale:
+            level, text = DiagnosticStatus.WARN, 'no joint_states: commanding zero'
+        elif self.last_scale < 1.0:
+            level, text = DiagnosticStatus.WARN, 'saturating at joint_velocity_limit'
+        else:
+            level, text = DiagnosticStatus.OK, f'running {self.params["method"]}'
+        array = DiagnosticArray(status=[diagnostic_status(
+            f'{self.get_fully_qualified_name()}: controller', 'planar_3r_arm', level, text,
+            values)])
+        array.header.stamp = now.to_msg()
+        self.pub_diag.publish(array)
+
+    def on_shutdown(self):
+        """Send one zero command and give it a moment to reach the subscribers."""
+        self.pub_cmd.publish(float64_array(self.zero))
+        self.pub_cmd.wait_for_all_acked(timeout=Duration(seconds=0.5))
+
+
+main = main_for(TaskPriorityController, 'task_priority_controller')
+
+
+if __name__ == '__main__':
+    main()

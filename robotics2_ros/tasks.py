@@ -1,0 +1,131 @@
+"""Task functions x = f(q) of a planar arm with their analytic Jacobians.
+
+A task is a small object with a name, a dimension, ``value(q)`` and ``jacobian(q)``, both with
+respect to the seed's absolute link angles q.  Adding a task means adding a class, not an
+``if`` branch anywhere else.  ``TaskStack`` orders tasks by priority and expresses their
+Jacobians in the joint convention the controller works in.
+"""
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from robotics2_ros.planar_arm import (
+    ABSOLUTE, check_convention, PlanarArm, relative_to_absolute, relative_to_absolute_map)
+
+
+class Task:
+    """Base class: a differentiable map from absolute link angles q [rad] to task space."""
+
+    name = 'task'
+    dim = 0
+    labels: tuple = ()
+
+    def value(self, q: np.ndarray) -> np.ndarray:
+        """Task value f(q), shape (dim,)."""
+        raise NotImplementedError
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """Analytic Jacobian df/dq, shape (dim, n)."""
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class LinkTipPosition(Task):
+    """Planar position (x, y) [m] of the tip of link ``link`` (1-based) in the base frame.
+
+    With ``link = n`` this is the seed's end-effector task p = f1(q), Jacobian J1 (2, n).
+    """
+
+    arm: PlanarArm
+    link: int
+    name: str = 'ee_position'
+
+    dim = 2
+    labels = ('px', 'py')
+
+    def __post_init__(self):
+        _check_link(self.arm, self.link)
+
+    def value(self, q):
+        """Tip position [m], shape (2,)."""
+        return self.arm.link_tip_positions(q)[self.link - 1]
+
+    def jacobian(self, q):
+        """Jacobian [m/rad], shape (2, n)."""
+        return self.arm.link_tip_jacobian(q, self.link)
+
+
+@dataclass(frozen=True)
+class LinkTipHeight(Task):
+    """Height y [m] of the tip of link ``link`` (1-based) in the base frame.
+
+    With ``link = 2`` this is the seed's y_a = f2(q) = sin q1 + sin q2 (unit links), whose
+    Jacobian J2 = (cos q1, cos q2, 0) is the y row of the tip Jacobian.
+    """
+
+    arm: PlanarArm
+    link: int = 2
+    name: str = 'second_link_height'
+
+    dim = 1
+    labels = ('ya',)
+
+    def __post_init__(self):
+        _check_link(self.arm, self.link)
+
+    def value(self, q):
+        """Tip height [m], shape (1,)."""
+        return self.arm.link_tip_positions(q)[self.link - 1, 1:]
+
+    def jacobian(self, q):
+        """Jacobian [m/rad], shape (1, n)."""
+        return self.arm.link_tip_jacobian(q, self.link)[1:]
+
+
+def _check_link(arm: PlanarArm, link: int) -> None:
+    if not 1 <= int(link) <= arm.num_joints:
+        raise ValueError(f'link {link} is not between 1 and {arm.num_joints}')
+
+
+def seed_tasks(arm: PlanarArm, height_link: int = 2) -> tuple:
+    """Return the seed's two tasks by priority: end-effector position, then link-tip height."""
+    return (LinkTipPosition(arm, arm.num_joints), LinkTipHeight(arm, height_link))
+
+
+class TaskStack:
+    """Tasks in priority order (index 0 highest), evaluated in a chosen joint convention.
+
+    Args:
+        arm: the arm geometry.
+        tasks: tasks, highest priority first.
+        convention: ``absolute`` (seed) or ``relative`` (DH); the configuration passed to
+            the methods and the Jacobians returned are in this convention.
+
+    """
+
+    def __init__(self, arm: PlanarArm, tasks: Sequence[Task], convention: str = ABSOLUTE):
+        self.arm = arm
+        self.tasks = tuple(tasks)
+        self.convention = check_convention(convention)
+        self._coordinate_map = relative_to_absolute_map(arm.num_joints)
+        self.dims = tuple(t.dim for t in self.tasks)
+
+    def absolute(self, q: np.ndarray) -> np.ndarray:
+        """Absolute link angles [rad] of a configuration given in this stack's convention."""
+        q = self.arm.check_configuration(q)
+        return q if self.convention == ABSOLUTE else relative_to_absolute(q)
+
+    def values(self, q: np.ndarray) -> list:
+        """Task values, one array per task."""
+        q_abs = self.absolute(q)
+        return [t.value(q_abs) for t in self.tasks]
+
+    def jacobians(self, q: np.ndarray) -> list:
+        """Task Jacobians w.r.t. the stack's joint coordinates, one (dim, n) array per task."""
+        q_abs = self.absolute(q)
+        jacs = [t.jacobian(q_abs) for t in self.tasks]
+        if self.convention == ABSOLUTE:
+            return jacs
+        return [j @ self._coordinate_map for j in jacs]

@@ -1,0 +1,368 @@
+"""Inverse differential kinematics at velocity level: task priority and its relatives.
+
+Every solver takes the task Jacobians (highest priority first, each (m_k, n), in whatever joint
+coordinates the caller works in) and the desired task velocities, and returns a
+``VelocitySolution``.  Pseudoinverses are minimum-norm in those joint coordinates.
+
+Solvers (``make_solver(name)``):
+
+* ``task_priority``: the seed's eq. (4), two levels,
+  qdot = J1# v + (J2 P1)# (ydot - J2 J1# v),   P1 = I - J1# J1.
+* ``task_priority_alpha``: the seed's alpha form for a 1-D secondary task,
+  qdot = J1# v + alpha P1 J2^T,   alpha = (ydot - J2 J1# v) / (J2 P1 J2^T).
+* ``extended``: qdot = J_E^-1 (v, ydot) with the stacked (extended) Jacobian; blows up at
+  algorithmic singularities, kept for comparison.
+* ``recursive``: the recursive task-priority formula for any number of levels
+  (Siciliano-Slotine), qdot_k = qdot_{k-1} + (J_k P_{k-1})# (v_k - J_k qdot_{k-1}), with
+  P_k = I - J_A,k# J_A,k the null-space projector of the augmented Jacobian of levels 1..k.
+* ``robust``: the recursive formula with damped least squares whose damping grows smoothly as
+  the smallest singular value of each projected Jacobian drops below a threshold
+  (Nakamura-Hanafusa 1986 variable damping, as used by Chiaverini 1997), plus optional
+  task scaling that shrinks the lowest-priority contributions first to respect a joint-speed
+  bound.  Damped pseudoinverses of J_k P_{k-1} stay in the range of P_{k-1}, so higher-priority
+  tasks are untouched; the primary task is damped only where sigma_min(J1) falls below its own
+  (small) threshold, i.e. next to a kinematic singularity.
+
+Singular values below ``rank_tolerance`` (absolute, in the Jacobian's units) count as zero in
+undamped pseudoinverses: at an exact singularity the truncated direction contributes nothing.
+"""
+
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+
+#: Singular values below this (absolute) count as zero in undamped pseudoinverses.
+DEFAULT_RANK_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class VelocitySolution:
+    """Result of a velocity-level inverse kinematics solve.
+
+    Attributes:
+        qdot: joint velocities [rad/s], shape (n,), in the caller's joint coordinates.
+        singular_values: per priority level, the smallest singular value of the projected
+            Jacobian J_k P_{k-1} (level 0: of J1 itself); for ``extended``, of J_E.
+        damping: per level, the damping factor used (0 where undamped).
+        singular: True if some level was rank-deficient (truncated or damped).
+        task_scale: per level, the factor in [0, 1] applied to that level's contribution by
+            task scaling (1 where nothing was scaled).
+
+    """
+
+    qdot: np.ndarray
+    singular_values: tuple
+    damping: tuple
+    singular: bool
+    task_scale: tuple
+
+    @property
+    def scaled(self) -> bool:
+        """True if task scaling shrank any level's contribution."""
+        return any(s < 1.0 for s in self.task_scale)
+
+
+def pseudoinverse(mat: np.ndarray, tol: float = DEFAULT_RANK_TOLERANCE):
+    """Minimum-norm pseudoinverse of ``mat`` by SVD, and its singular values.
+
+    Singular values <= ``tol`` count as zero (absolute threshold).
+    Returns (pinv (n, m), singular values (min(m, n),)).
+    """
+    u, s, vt = np.linalg.svd(mat, full_matrices=False)
+    inv = np.divide(1.0, s, out=np.zeros_like(s), where=s > tol)
+    return (vt.T * inv) @ u.T, s
+
+
+def damped_pseudoinverse(mat: np.ndarray, damping: float):
+    """Damped least-squares inverse M^T (M M^T + damping^2 I)^-1, and M's singular values."""
+    u, s, vt = np.linalg.svd(mat, full_matrices=False)
+    gain = s / (s * s + damping * damping) if damping > 0.0 else np.divide(
+        1.0, s, out=np.zeros_like(s), where=s > 0.0)
+    return (vt.T * gain) @ u.T, s
+
+
+@dataclass(frozen=True)
+class DampingSchedule:
+    """Variable damping lambda(sigma) that grows smoothly as sigma drops below a threshold.
+
+    lambda^2 = max_damping^2 (1 - (sigma / threshold)^2) for sigma < threshold, else 0
+    (Nakamura-Hanafusa; Chiaverini 1997).  With ``max_damping == threshold`` the damped gain
+    sigma / (sigma^2 + lambda^2) rises monotonically to 1 / threshold and never exceeds it, so
+    the joint velocity a level can demand is at most |task error| / threshold.
+
+    Attributes:
+        threshold: singular value below which damping starts (Jacobian units, m/rad here).
+        max_damping: damping at sigma = 0 (same units).
+
+    """
+
+    threshold: float = 0.1
+    max_damping: float = 0.1
+
+    def __post_init__(self):
+        for field in ('threshold', 'max_damping'):
+            value = getattr(self, field)
+            if not np.isfinite(value) or value <= 0.0:
+                raise ValueError(f'{field} = {value!r} must be finite and > 0')
+
+    def damping(self, sigma: float) -> float:
+        """Damping factor for smallest singular value ``sigma``."""
+        if sigma >= self.threshold:
+            return 0.0
+        ratio = sigma / self.threshold
+        return self.max_damping * float(np.sqrt(1.0 - ratio * ratio))
+
+
+def _as_problem(jacobians: Sequence[np.ndarray], velocities: Sequence[np.ndarray]):
+    jacs = [np.atleast_2d(np.asarray(j, dtype=float)) for j in jacobians]
+    vels = [np.atleast_1d(np.asarray(v, dtype=float)) for v in velocities]
+    if not jacs or len(jacs) != len(vels):
+        raise ValueError(f'{len(jacs)} Jacobians for {len(vels)} task velocities')
+    n = jacs[0].shape[1]
+    for k, (j, v) in enumerate(zip(jacs, vels)):
+        if j.shape[1] != n or j.shape[0] != v.shape[0]:
+            raise ValueError(
+                f'task {k}: Jacobian shape {j.shape} does not fit velocity {v.shape} and n={n}')
+        if not (np.all(np.isfinite(j)) and np.all(np.isfinite(v))):
+            raise ValueError(f'task {k}: non-finite Jacobian or velocity')
+    return jacs, vels, n
+
+
+def _min_singular(s: np.ndarray, rows: int) -> float:
+    # A (m, n) matrix with m > n has fewer singular values than rows: the missing ones are 0.
+    return float(s.min()) if s.size >= rows else 0.0
+
+
+class VelocitySolver:
+    """Common interface: ``solve(jacobians, velocities) -> VelocitySolution``."""
+
+    name = 'solver'
+
+    def solve(self, jacobians, velocities) -> VelocitySolution:
+        """Joint velocities realising the task velocities by this solver's rule."""
+        raise NotImplementedError
+
+
+class TaskPrioritySolver(VelocitySolver):
+    """The seed's eq. (4) for exactly two priority levels."""
+
+    name = 'task_priority'
+
+    def __init__(self, rank_tolerance: float = DEFAULT_RANK_TOLERANCE):
+        self.rank_tolerance = rank_tolerance
+
+    def solve(self, jacobians, velocities):
+        """Eq. (4): J1# v + (J2 P1)# (ydot - J2 J1# v)."""
+        (j1, j2), (v, ydot), n = _check_levels(jacobians, velocities, 2)
+        j1_pinv, s1 = pseudoinverse(j1, self.rank_tolerance)
+        q_primary = j1_pinv @ v
+        projected = j2 @ (np.eye(n) - j1_pinv @ j1)
+        proj_pinv, s2 = pseudoinverse(projected, self.rank_tolerance)
+        qdot = q_primary + proj_pinv @ (ydot - j2 @ q_primary)
+        sig = (_min_singular(s1, j1.shape[0]), _min_singular(s2, j2.shape[0]))
+        return VelocitySolution(qdot, sig, (0.0, 0.0),
+                                min(sig) <= self.rank_tolerance, (1.0, 1.0))
+
+
+class TaskPriorityAlphaSolver(VelocitySolver):
+    """The seed's alpha form of eq. (4), valid for a 1-D secondary task."""
+
+    name = 'task_priority_alpha'
+
+    def __init__(self, rank_tolerance: float = DEFAULT_RANK_TOLERANCE):
+        self.rank_tolerance = rank_tolerance
+
+    def solve(self, jacobians, velocities):
+        """J1# v + alpha P1 J2^T; alpha = 0 where J2 P1 J2^T <= rank_tolerance^2."""
+        (j1, j2), (v, ydot), n = _check_levels(jacobians, velocities, 2)
+        if j2.shape[0] != 1:
+            raise ValueError(f'the alpha form needs a 1-D secondary task, got {j2.shape[0]}-D')
+        j1_pinv, s1 = pseudoinverse(j1, self.rank_tolerance)
+        q_primary = j1_pinv @ v
+        p1_j2t = (np.eye(n) - j1_pinv @ j1) @ j2[0]
+        # J2 P1 J2^T = |P1 J2^T|^2 (P1 symmetric, idempotent).  Taking the norm of the vector
+        # rather than sqrt(J2 P1 J2^T) keeps rounding at eps, not sqrt(eps), next to zero.
+        sigma2 = float(np.linalg.norm(p1_j2t))
+        alpha = 0.0
+        if sigma2 > self.rank_tolerance:
+            alpha = float(ydot[0] - j2[0] @ q_primary) / (sigma2 * sigma2)
+        sig = (_min_singular(s1, j1.shape[0]), sigma2)
+        return VelocitySolution(q_primary + alpha * p1_j2t, sig, (0.0, 0.0),
+                                min(sig) <= self.rank_tolerance, (1.0, 1.0))
+
+
+class ExtendedJacobianSolver(VelocitySolver):
+    """qdot = J_E^-1 (v, ydot): no priorities; blows up next to det J_E = 0."""
+
+    name = 'extended'
+
+    def __init__(self, rank_tolerance: float = DEFAULT_RANK_TOLERANCE):
+        self.rank_tolerance = rank_tolerance
+
+    def solve(self, jacobians, velocities):
+        """Inverse of the stacked Jacobian; at an exact singularity, its pseudoinverse."""
+        jacs, vels, n = _as_problem(jacobians, velocities)
+        j_ext = np.vstack(jacs)
+        x_ext = np.concatenate(vels)
+        j_pinv, s = pseudoinverse(j_ext, self.rank_tolerance)
+        sigma = _min_singular(s, j_ext.shape[0])
+        count = len(jacs)
+        return VelocitySolution(j_pinv @ x_ext, (sigma,) * count, (0.0,) * count,
+                                sigma <= self.rank_tolerance, (1.0,) * count)
+
+
+class RecursiveTaskPrioritySolver(VelocitySolver):
+    """Recursive task priority for any number of levels, optionally damped and speed-bounded.
+
+    Args:
+        rank_tolerance: singular values at or below this count as zero (undamped levels).
+        damping: schedule for levels 2..N (None: undamped pseudoinverses).
+        primary_damping: schedule for level 1 (None: undamped, exact wherever J1 has rank).
+        max_joint_speed: if set [rad/s], the contributions of the lowest-priority levels are
+            scaled down first so that max |qdot_i| stays at or below it; the primary level is
+            scaled only if it alone exceeds the bound.
+
+    """
+
+    name = 'recursive'
+
+    def __init__(self, rank_tolerance: float = DEFAULT_RANK_TOLERANCE,
+                 damping: Optional[DampingSchedule] = None,
+                 primary_damping: Optional[DampingSchedule] = None,
+                 max_joint_speed: Optional[float] = None):
+        if max_joint_speed is not None and not (np.isfinite(max_joint_speed)
+                                                and max_joint_speed > 0.0):
+            raise ValueError(f'max_joint_speed = {max_joint_speed!r} must be finite and > 0')
+        self.rank_tolerance = rank_tolerance
+        self.damping = damping
+        self.primary_damping = primary_damping
+        self.max_joint_speed = max_joint_speed
+
+    def solve(self, jacobians, velocities):
+        """Level-by-level solution; see the module docstring for the formula."""
+        jacs, vels, n = _as_problem(jacobians, velocities)
+        qdot = np.zeros(n)
+        projector = np.eye(n)
+        contributions, sigmas, dampings = [], [], []
+        singular = False
+        for level, (jac, vel) in enumerate(zip(jacs, vels)):
+            projected = jac @ projector
+            schedule = self.primary_damping if level == 0 else self.damping
+            if schedule is None:
+                proj_pinv, s = pseudoinverse(projected, self.rank_tolerance)
+                sigma = _min_singular(s, jac.shape[0])
+                lam = 0.0
+                singular |= sigma <= self.rank_tolerance
+            else:
+                s = np.linalg.svd(projected, compute_uv=False)
+                sigma = _min_singular(s, jac.shape[0])
+                lam = schedule.damping(sigma)
+                proj_pinv, _ = damped_pseudoinverse(projected, lam)
+                singular |= lam > 0.0
+            step = proj_pinv @ (vel - jac @ qdot)
+            contributions.append(step)
+            qdot = qdot + step
+            sigmas.append(sigma)
+            dampings.append(lam)
+            if level + 1 < len(jacs):
+                augmented = np.vstack(jacs[:level + 1])
+                aug_pinv, _ = pseudoinverse(augmented, self.rank_tolerance)
+                projector = np.eye(n) - aug_pinv @ augmented
+        scales = (1.0,) * len(jacs)
+        if self.max_joint_speed is not None:
+            qdot, scales = scale_lowest_priority_first(contributions, self.max_joint_speed)
+        return VelocitySolution(qdot, tuple(sigmas), tuple(dampings), singular, scales)
+
+
+def robust_solver(threshold: float = 0.1, max_damping: float = 0.1,
+                  primary_threshold: float = 0.01, primary_max_damping: float = 0.01,
+                  max_joint_speed: Optional[float] = None,
+                  rank_tolerance: float = DEFAULT_RANK_TOLERANCE) -> RecursiveTaskPrioritySolver:
+    """Build the singularity-robust task-priority solver (``robust``), documented defaults.
+
+    Secondary levels are damped below sigma = ``threshold`` (0.1 m/rad), the primary only below
+    ``primary_threshold`` (0.01 m/rad, i.e. within a hair of a kinematic singularity).
+    """
+    solver = RecursiveTaskPrioritySolver(
+        rank_tolerance=rank_tolerance,
+        damping=DampingSchedule(threshold, max_damping),
+        primary_damping=DampingSchedule(primary_threshold, primary_max_damping),
+        max_joint_speed=max_joint_speed)
+    solver.name = 'robust'
+    return solver
+
+
+def scale_lowest_priority_first(contributions: Sequence[np.ndarray], limit: float):
+    """Sum per-level joint-velocity contributions, shrinking low priorities to obey ``limit``.
+
+    Levels are kept whole from the top while their running sum satisfies max |qdot_i| <= limit;
+    the first level that would break the bound is scaled by the largest factor in [0, 1] that
+    keeps it, and lower levels are dropped.  If the primary alone breaks it, the primary is
+    scaled uniformly (its direction kept).  Returns (qdot, per-level scale factors).
+    """
+    total = np.zeros_like(contributions[0])
+    scales = []
+    room = True
+    for step in contributions:
+        if not room:
+            scales.append(0.0)
+            continue
+        candidate = total + step
+        if np.max(np.abs(candidate)) <= limit:
+            total = candidate
+            scales.append(1.0)
+            continue
+        factor = _largest_feasible_factor(total, step, limit)
+        total = total + factor * step
+        scales.append(factor)
+        room = False
+    return total, tuple(scales)
+
+
+def _largest_feasible_factor(base: np.ndarray, step: np.ndarray, limit: float) -> float:
+    # Largest s in [0, 1] with |base_i + s step_i| <= limit for all i, given |base_i| <= limit.
+    factor = 1.0
+    for b, d in zip(base, step):
+        # A step so small that it cannot break the bound within [0, 1] constrains nothing.
+        if d > 0.0 and b + d > limit:
+            factor = min(factor, (limit - b) / d)
+        elif d < 0.0 and b + d < -limit:
+            factor = min(factor, (-limit - b) / d)
+    return max(0.0, factor)
+
+
+def scale_to_limit(qdot: np.ndarray, limit: float):
+    """Uniformly scale ``qdot`` so that max |qdot_i| <= ``limit`` (direction kept).
+
+    Returns (scaled qdot, factor in (0, 1]).
+    """
+    peak = float(np.max(np.abs(qdot))) if qdot.size else 0.0
+    if peak <= limit:
+        return qdot, 1.0
+    factor = limit / peak
+    return qdot * factor, factor
+
+
+def _check_levels(jacobians, velocities, count):
+    jacs, vels, n = _as_problem(jacobians, velocities)
+    if len(jacs) != count:
+        raise ValueError(f'this solver takes {count} priority levels, got {len(jacs)}')
+    return jacs, vels, n
+
+
+SOLVER_NAMES = ('task_priority', 'task_priority_alpha', 'robust', 'extended', 'recursive')
+
+
+def make_solver(name: str, **options) -> VelocitySolver:
+    """Build a solver by name (``SOLVER_NAMES``); options go to its constructor."""
+    factories = {
+        'task_priority': TaskPrioritySolver,
+        'task_priority_alpha': TaskPriorityAlphaSolver,
+        'extended': ExtendedJacobianSolver,
+        'recursive': RecursiveTaskPrioritySolver,
+        'robust': robust_solver,
+    }
+    if name not in factories:
+        raise ValueError(f'method {name!r} is not one of {", ".join(SOLVER_NAMES)}')
+    return factories[name](**options)

@@ -1,0 +1,244 @@
+"""Integration: the 3R nodes as separate processes over real topics in an isolated domain."""
+
+import math
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, TwistStamped
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray, UInt8MultiArray
+from std_srvs.srv import Trigger
+
+from executables import REPO
+
+pytestmark = pytest.mark.integration
+PI = math.pi
+
+
+def seed_p(q):
+    """End-effector position of the seed's unit-link arm from its definition (not the core)."""
+    return np.array([sum(math.cos(v) for v in q), sum(math.sin(v) for v in q)])
+
+
+def seed_jacobians(q):
+    """The seed's J1 and J2, written out (an oracle independent of the core's task classes)."""
+    j1 = np.array([[-math.sin(q[0]), -math.sin(q[1]), -math.sin(q[2])],
+                   [math.cos(q[0]), math.cos(q[1]), math.cos(q[2])]])
+    j2 = np.array([[math.cos(q[0]), math.cos(q[1]), 0.0]])
+    return j1, j2
+
+
+def eq4(q, v, ydot):
+    """Eq. (4) transcribed with numpy.linalg.pinv."""
+    j1, j2 = seed_jacobians(q)
+    j1p = np.linalg.pinv(j1)
+    p1 = np.eye(3) - j1p @ j1
+    return j1p @ v + np.linalg.pinv(j2 @ p1) @ (np.atleast_1d(ydot) - j2 @ j1p @ v)
+
+
+def joint_state(names, positions, stamp=None):
+    msg = JointState()
+    msg.name = list(names)
+    msg.position = [float(v) for v in positions]
+    if stamp is not None:
+        msg.header.stamp = stamp
+    return msg
+
+
+def test_kinematics_node_flags_margins_and_errors_at_seed_configurations(probe, suite):
+    suite.start('kinematics_node', params_file=REPO / 'config/kinematics.yaml')
+    for topic, kind in (('singularity_flags', UInt8MultiArray), ('task_errors',
+                        Float64MultiArray), ('ee_position', PointStamped),
+                        ('singularity_margins', Float64MultiArray),
+                        ('second_link_height', Float64)):
+        probe.subscribe(topic, kind)
+    probe.subscribe('/diagnostics', DiagnosticArray)
+    pub = probe.publisher('joint_states', JointState)
+    probe.wait_for_subscribers(pub)
+    names = ['joint1', 'joint2', 'joint3']
+    cases = [((0.2, 0.9, -0.6), [0, 0, 0, 0, 0]),
+             ((0.3, 1.1, PI / 2), [0, 0, 1, 1, 1]),      # third link vertical
+             ((0.4, 0.4, 1.2), [0, 0, 1, 1, 2]),         # first two links aligned
+             ((0.0, 0.0, PI / 2), [0, 0, 1, 1, 3]),      # both at once (bit mask)
+             ((0.3, 0.3, 0.3), [1, 0, 1, 0, 0]),         # stretched: eq. (1)
+             ((PI / 2, -PI / 2, 0.4), [0, 1, 1, 0, 0])]  # first two vertical: eq. (2)
+    for k, (q, flags) in enumerate(cases):
+        probe.clear()
+        # Names in another order than joint_names: matching is by name, never by position.
+        order = [2, 0, 1]
+        stamp = probe.node.get_clock().now().to_msg()
+        pub.publish(joint_state([names[i] for i in order], [q[i] for i in order], stamp))
+        msg = probe.wait_for_messages('singularity_flags')[0]
+        assert list(msg.data) == flags, f'q={q}'
+        assert msg.layout.dim[0].label == ('ee_singular,height_singular,extended_singular,'
+                                           'algorithmic_singular,algorithmic_case')
+        margins = probe.wait_for_messages('singularity_margins')[0].data
+        assert margins[2] == pytest.approx(-math.cos(q[2]) * math.sin(q[1] - q[0]), abs=1e-12)
+        ee = probe.wait_for_messages('ee_position')[0]
+        assert (ee.point.x, ee.point.y) == pytest.approx(tuple(seed_p(q)), abs=1e-12)
+        assert (ee.header.stamp.sec, ee.header.stamp.nanosec) == (stamp.sec, stamp.nanosec)
+        height = probe.wait_for_messages('second_link_height')[0].data
+        assert height == pytest.approx(math.sin(q[0]) + math.sin(q[1]), abs=1e-12)
+        errors = probe.wait_for_messages('task_errors')[0].data
+        assert all(math.isnan(e) for e in errors), 'no reference yet: NaN errors'
+    # References arrive: errors become reference minus actual.
+    probe.publisher('ee_position_reference', PointStamped)
+    ref_pub = probe.publisher('ee_position_reference', PointStamped)
+    h_pub = probe.publisher('second_link_height_reference', Float64)
+    probe.wait_for_subscribers(ref_pub)
+    probe.wait_for_subscribers(h_pub)
+    ref = PointStamped()
+    ref.point.x, ref.point.y = 1.5, 0.5
+    ref_pub.publish(ref)
+    h_pub.publish(Float64(data=0.25))
+    time.sleep(0.3)
+    probe.clear()
+    q = (0.2, 0.9, -0.6)
+    pub.publish(joint_state(names, q))
+    errors = probe.wait_for_messages('task_errors')[0].data
+    p = seed_p(q)
+    assert list(errors) == pytest.approx([1.5 - p[0], 0.5 - p[1],
+                                          0.25 - math.sin(0.2) - math.sin(0.9)], abs=1e-12)
+    # The diagnostics saw the ERROR of the singular configurations and report the margins.
+    diags = probe.wait_for(lambda: [s for a in probe.received('/diagnostics') for s in a.status
+                                    if 'singularities' in s.name], timeout=5)
+    assert diags and {kv.key for kv in diags[-1].values} >= {'sigma_min_j1', 'det_je'}
+
+
+def test_kinematics_node_relative_convention(probe, suite):
+    suite.start('kinematics_node', params={'joint_convention': 'relative'})
+    probe.subscribe('singularity_flags', UInt8MultiArray)
+    probe.subscribe('ee_position', PointStamped)
+    pub = probe.publisher('joint_states', JointState)
+    probe.wait_for_subscribers(pub)
+    q = np.array([0.3, 1.1, PI / 2])  # absolute; DH angles are its differences
+    theta = np.r_[q[0], np.diff(q)]
+    pub.publish(joint_state(['joint1', 'joint2', 'joint3'], theta))
+    assert list(probe.wait_for_messages('singularity_flags')[0].data) == [0, 0, 1, 1, 1]
+    ee = probe.wait_for_messages('ee_position')[0]
+    assert (ee.point.x, ee.point.y) == pytest.approx(tuple(seed_p(q)), abs=1e-12)
+
+
+def test_controller_command_equals_eq4_for_published_state_and_velocity(probe, suite):
+    suite.start('task_priority_controller',
+                params_file=REPO / 'config/task_priority_controller.yaml',
+                params={'command_timeout': 1.0})
+    probe.subscribe('joint_velocity_commands', Float64MultiArray)
+    js = probe.publisher('joint_states', JointState)
+    vel = probe.publisher('ee_velocity_desired', TwistStamped)
+    rate = probe.publisher('second_link_height_rate_desired', Float64)
+    for pub in (js, vel, rate):
+        probe.wait_for_subscribers(pub)
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        q = rng.uniform(-PI, PI, 3)
+        j1, j2 = seed_jacobians(q)
+        if np.linalg.svd(j1, compute_uv=False).min() < 0.2 or abs(np.linalg.det(
+                np.vstack((j1, j2)))) < 0.1:
+            continue
+        v = rng.uniform(-0.3, 0.3, 2)
+        ydot = float(rng.uniform(-0.3, 0.3))
+        twist = TwistStamped()
+        twist.header.stamp = probe.node.get_clock().now().to_msg()
+        twist.twist.linear.x, twist.twist.linear.y = float(v[0]), float(v[1])
+        vel.publish(twist)
+        rate.publish(Float64(data=ydot))
+        time.sleep(0.2)
+        probe.clear()
+        js.publish(joint_state(['joint1', 'joint2', 'joint3'], q))
+        cmd = np.array(probe.wait_for_messages('joint_velocity_commands')[0].data)
+        expected = eq4(q, v, ydot)
+        if np.max(np.abs(expected)) <= 2.0:  # below joint_velocity_limit: unscaled
+            np.testing.assert_allclose(cmd, expected, atol=1e-10)
+        else:
+            np.testing.assert_allclose(cmd, expected * 2.0 / np.max(np.abs(expected)),
+                                       atol=1e-10)
+
+
+def test_controller_parameters_refused_out_of_range_and_kept(probe, suite):
+    suite.start('task_priority_controller')
+    node = f'{probe.namespace}/task_priority_controller'
+    bad = {'method': 'jacobian_transpose', 'joint_velocity_limit': -1.0,
+           'command_timeout': 0.0, 'feedback_gains': [1.0, 2.0]}
+    for name, value in bad.items():
+        (result,) = probe.set_parameters(node, {name: value})
+        assert not result.successful, name
+        assert name in result.reason
+    (ro,) = probe.set_parameters(node, {'link_lengths': [2.0, 2.0, 2.0]})
+    assert not ro.successful  # structural: read-only
+    values = probe.get_parameters(node, ['method', 'joint_velocity_limit', 'command_timeout'])
+    assert values == {'method': 'task_priority', 'joint_velocity_limit': 2.0,
+                      'command_timeout': 0.1}
+    (ok,) = probe.set_parameters(node, {'method': 'robust'})
+    assert ok.successful
+    assert probe.get_parameters(node, ['method']) == {'method': 'robust'}
+
+
+def test_closed_loop_passes_an_algorithmic_singularity_with_primary_task_exact(probe, suite):
+    q0 = [0.233, 0.307, 1.387]  # the third link approaches vertical under this command
+    v, ydot = (-0.171, 0.0), 0.098
+    suite.start('arm_simulator', params={'initial_positions': str(q0)})
+    suite.start('task_priority_controller', params={'method': 'robust'})
+    suite.start('kinematics_node')
+    probe.subscribe('joint_states', JointState, depth=1000)
+    probe.subscribe('singularity_margins', Float64MultiArray, depth=1000)
+    probe.subscribe('joint_velocity_commands', Float64MultiArray, depth=1000)
+    vel = probe.publisher('ee_velocity_desired', TwistStamped)
+    rate = probe.publisher('second_link_height_rate_desired', Float64)
+    probe.wait_for_subscribers(vel)
+    probe.wait_for_subscribers(rate)
+    probe.wait_for_messages('singularity_margins', 5)
+    reset = probe.call(Trigger, 'arm_simulator/reset', Trigger.Request())
+    assert reset.success
+    time.sleep(0.1)
+    probe.clear()
+    t_end = time.monotonic() + 3.0
+    while time.monotonic() < t_end:
+        twist = TwistStamped()
+        twist.header.stamp = probe.node.get_clock().now().to_msg()
+        twist.twist.linear.x, twist.twist.linear.y = v
+        vel.publish(twist)
+        rate.publish(Float64(data=ydot))
+        time.sleep(0.02)
+    time.sleep(0.3)  # commands time out: the arm stops
+    states = probe.received('joint_states')
+    moving = [s for s in states if any(abs(x) > 0 for x in s.velocity)]
+    assert len(moving) > 200, f'only {len(moving)} moving samples'
+    positions = np.array([s.position for s in moving])
+    velocities = np.array([s.velocity for s in moving])
+    # Passed through: det J_E = -cos q3 sin(q2 - q1) changes sign along the way.
+    det = -np.cos(positions[:, 2]) * np.sin(positions[:, 1] - positions[:, 0])
+    assert det.max() > 0.0 > det.min()
+    # Primary task exact at velocity level: each applied command solves J1(q) qdot = v for the
+    # state it was computed from, one of the few samples published just before it.  The last
+    # samples are left out: there the stamped twist times out a hair before the unstamped rate.
+    residual = [min(np.linalg.norm(seed_jacobians(positions[j])[0] @ velocities[k] - v)
+                    for j in range(max(k - 4, 0), k))
+                for k in range(5, len(positions) - 3)]
+    bad = [(k, float(r)) for k, r in enumerate(residual) if r >= 1e-9]
+    assert not bad, f'primary residual above 1e-9 at samples {bad} of {len(residual)}'
+    # Bounded joint speeds, and the end-effector moved along v.
+    assert np.max(np.abs(velocities)) < 1.0
+    travelled = seed_p(positions[-1]) - seed_p(positions[0])
+    duration = len(moving) * 0.01
+    np.testing.assert_allclose(travelled, np.array(v) * duration, atol=0.02)
+    # After the commands time out the arm holds still.
+    final = probe.received('joint_states')[-1]
+    assert list(final.velocity) == [0.0, 0.0, 0.0]
+
+
+def test_controller_watchdog_and_zero_command_on_shutdown(probe, suite):
+    proc = suite.start('task_priority_controller', params={'command_timeout': 0.1})
+    probe.subscribe('joint_velocity_commands', Float64MultiArray)
+    probe.wait_for(lambda: probe.node.count_publishers(
+        f'{probe.namespace}/joint_velocity_commands') > 0)
+    # No joint_states at all: the watchdog sends zeros.
+    zeros = probe.wait_for_messages('joint_velocity_commands', 3, timeout=5)
+    assert all(list(m.data) == [0.0, 0.0, 0.0] for m in zeros)
+    probe.clear()
+    from executables import stop
+    assert stop(proc) == 0
+    last = probe.wait_for_messages('joint_velocity_commands', 1, timeout=5)[-1]
+    assert list(last.data) == [0.0, 0.0, 0.0]
