@@ -12,6 +12,11 @@ EXECUTABLES = {
     'kinematics_node': 'robotics2_ros.kinematics_node:main',
     'task_priority_controller': 'robotics2_ros.task_priority_controller:main',
     'arm_simulator': 'robotics2_ros.arm_simulator:main',
+    'rp_simulator': 'robotics2_ros.rp_simulator:main',
+    'scenario': 'robotics2_ros.scenario:main',
+    'record': 'robotics2_ros.record:main',
+    'plot': 'robotics2_ros.plot:main',
+    'demo': 'robotics2_ros.demo:main',
     'showcase': 'robotics2_ros.showcase:main',
 }
 
