@@ -10,6 +10,7 @@ task_priority_controller:
     method: task_priority           # task_priority | task_priority_alpha | robust | extended
     feedback_gains: [0.0, 0.0, 0.0] # 1/s, on task_errors (e_px, e_py, e_ya)
     joint_velocity_limit: 2.0       # rad/s
+    saturation: uniform             # uniform | priority
     command_timeout: 0.1            # s
     robust_threshold: 0.1           # m/rad
     watchdog_rate_hz: 20.0

@@ -9,9 +9,10 @@ chosen ``method`` and publishes ``joint_velocity_commands`` (Float64MultiArray i
 Safety rules: a desired velocity older than ``command_timeout`` (by receipt time, and by header
 stamp when it has one) counts as zero; a header stamp further than ``command_timeout`` in the
 future is refused; non-finite or malformed input is dropped with a throttled warning; the
-command is scaled uniformly (direction kept) when a joint would exceed
-``joint_velocity_limit``; a watchdog publishes zeros while joint_states are missing; a zero
-command goes out on shutdown.
+command is scaled when a joint would exceed ``joint_velocity_limit`` (uniformly, or by
+priority with ``saturation: priority``); each command's task residuals |J1 qdot - v|,
+|J2 qdot - ydot| and scale factor go out on ``command_residuals``; a watchdog publishes
+zeros while joint_states are missing; a zero command goes out on shutdown.
 """
 
 import math
@@ -34,10 +35,12 @@ from robotics2_ros.ros_conversions import (
     diagnostic_status, float64_array, InputError, is_zero_stamp, JointStateReader, read_finite)
 from robotics2_ros.singularity import analyze
 from robotics2_ros.tasks import seed_tasks, TaskStack
-from robotics2_ros.velocity_ik import make_solver, robust_solver, scale_to_limit
+from robotics2_ros.velocity_ik import (
+    make_solver, robust_solver, scale_lowest_priority_first, scale_to_limit)
 
 QOS_DEPTH = 10
 METHODS = ('task_priority', 'task_priority_alpha', 'robust', 'extended')
+RESIDUAL_LABELS = ('primary', 'secondary', 'scale')
 
 PARAMETERS = arm_parameter_specs() + [
     ParameterSpec('method', 'task_priority',
@@ -47,8 +50,12 @@ PARAMETERS = arm_parameter_specs() + [
                   'closed-loop gains K on task_errors (e_px, e_py, e_ya); 0 = feed-forward',
                   unit='1/s', low=0.0, high=1000.0, length=3),
     ParameterSpec('joint_velocity_limit', 2.0,
-                  'max |joint velocity|; larger commands are scaled uniformly', unit='rad/s',
-                  low=0.0, low_open=True, high=100.0),
+                  'max |joint velocity|; larger commands are scaled (see saturation)',
+                  unit='rad/s', low=0.0, low_open=True, high=100.0),
+    ParameterSpec('saturation', 'uniform',
+                  'how joint_velocity_limit is enforced: uniform (whole command scaled, '
+                  'direction kept) or priority (secondary contribution shrunk first, the '
+                  'primary task kept exact while it alone fits)', choices=('uniform', 'priority')),
     ParameterSpec('command_timeout', 0.1,
                   'desired velocities and task errors older than this count as zero',
                   unit='s', low=0.0, low_open=True, high=10.0),
@@ -109,6 +116,8 @@ class TaskPriorityController(Node):
 
         self.pub_cmd = self.create_publisher(
             Float64MultiArray, 'joint_velocity_commands', QOS_DEPTH)
+        self.pub_residuals = self.create_publisher(
+            Float64MultiArray, 'command_residuals', QOS_DEPTH)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', QOS_DEPTH)
         self.create_subscription(JointState, 'joint_states', self._on_joint_states, QOS_DEPTH)
         self.create_subscription(TwistStamped, 'ee_velocity_desired', self._on_ee_velocity,
@@ -205,7 +214,12 @@ class TaskPriorityController(Node):
         v, ydot = self._task_velocities()
         j1, j2 = self.stack.jacobians(q)
         solution = self.solver.solve([j1, j2], [v, ydot])
-        qdot, scale = scale_to_limit(solution.qdot, self.params['joint_velocity_limit'])
+        limit = self.params['joint_velocity_limit']
+        if self.params['saturation'] == 'priority':
+            qdot, scales = scale_lowest_priority_first(solution.contributions, limit)
+            scale = min(scales)
+        else:
+            qdot, scale = scale_to_limit(solution.qdot, limit)
         if not np.all(np.isfinite(qdot)):  # never expected; never commanded either
             self.log.error('nonfinite', f'solver produced {qdot.tolist()}; sending zeros')
             qdot = np.zeros(self.n)
@@ -213,6 +227,9 @@ class TaskPriorityController(Node):
         self.last_solution = solution
         self.last_q = q
         self.pub_cmd.publish(float64_array(qdot))
+        self.pub_residuals.publish(float64_array(
+            (float(np.linalg.norm(j1 @ qdot - v)), float(np.linalg.norm(j2 @ qdot - ydot)),
+             self.last_scale), RESIDUAL_LABELS))
 
     def _on_watchdog(self):
         if time.monotonic() - self.last_joint_states <= self.params['command_timeout']:

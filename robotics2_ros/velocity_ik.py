@@ -48,6 +48,9 @@ class VelocitySolution:
         singular: True if some level was rank-deficient (truncated or damped).
         task_scale: per level, the factor in [0, 1] applied to that level's contribution by
             task scaling (1 where nothing was scaled).
+        contributions: per level, that level's joint-velocity contribution (they add up to
+            ``qdot`` before task scaling); ``extended`` has no levels: all of it is level 0.
+            A caller can saturate by priority with ``scale_lowest_priority_first``.
 
     """
 
@@ -56,6 +59,7 @@ class VelocitySolution:
     damping: tuple
     singular: bool
     task_scale: tuple
+    contributions: tuple = ()
 
     @property
     def scaled(self) -> bool:
@@ -159,10 +163,11 @@ class TaskPrioritySolver(VelocitySolver):
         q_primary = j1_pinv @ v
         projected = j2 @ (np.eye(n) - j1_pinv @ j1)
         proj_pinv, s2 = pseudoinverse(projected, self.rank_tolerance)
-        qdot = q_primary + proj_pinv @ (ydot - j2 @ q_primary)
+        q_secondary = proj_pinv @ (ydot - j2 @ q_primary)
         sig = (_min_singular(s1, j1.shape[0]), _min_singular(s2, j2.shape[0]))
-        return VelocitySolution(qdot, sig, (0.0, 0.0),
-                                min(sig) <= self.rank_tolerance, (1.0, 1.0))
+        return VelocitySolution(q_primary + q_secondary, sig, (0.0, 0.0),
+                                min(sig) <= self.rank_tolerance, (1.0, 1.0),
+                                (q_primary, q_secondary))
 
 
 class TaskPriorityAlphaSolver(VelocitySolver):
@@ -188,8 +193,10 @@ class TaskPriorityAlphaSolver(VelocitySolver):
         if sigma2 > self.rank_tolerance:
             alpha = float(ydot[0] - j2[0] @ q_primary) / (sigma2 * sigma2)
         sig = (_min_singular(s1, j1.shape[0]), sigma2)
-        return VelocitySolution(q_primary + alpha * p1_j2t, sig, (0.0, 0.0),
-                                min(sig) <= self.rank_tolerance, (1.0, 1.0))
+        q_secondary = alpha * p1_j2t
+        return VelocitySolution(q_primary + q_secondary, sig, (0.0, 0.0),
+                                min(sig) <= self.rank_tolerance, (1.0, 1.0),
+                                (q_primary, q_secondary))
 
 
 class ExtendedJacobianSolver(VelocitySolver):
@@ -208,8 +215,10 @@ class ExtendedJacobianSolver(VelocitySolver):
         j_pinv, s = pseudoinverse(j_ext, self.rank_tolerance)
         sigma = _min_singular(s, j_ext.shape[0])
         count = len(jacs)
-        return VelocitySolution(j_pinv @ x_ext, (sigma,) * count, (0.0,) * count,
-                                sigma <= self.rank_tolerance, (1.0,) * count)
+        qdot = j_pinv @ x_ext
+        return VelocitySolution(qdot, (sigma,) * count, (0.0,) * count,
+                                sigma <= self.rank_tolerance, (1.0,) * count,
+                                (qdot,) + (np.zeros(n),) * (count - 1))
 
 
 class RecursiveTaskPrioritySolver(VelocitySolver):
@@ -272,7 +281,8 @@ class RecursiveTaskPrioritySolver(VelocitySolver):
         scales = (1.0,) * len(jacs)
         if self.max_joint_speed is not None:
             qdot, scales = scale_lowest_priority_first(contributions, self.max_joint_speed)
-        return VelocitySolution(qdot, tuple(sigmas), tuple(dampings), singular, scales)
+        return VelocitySolution(qdot, tuple(sigmas), tuple(dampings), singular, scales,
+                                tuple(contributions))
 
 
 def robust_solver(threshold: float = 0.1, max_damping: float = 0.1,

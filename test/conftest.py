@@ -44,7 +44,7 @@ def pytest_collection_modifyitems(config, items):
 
 @pytest.fixture(scope='session')
 def ros():
-    """rclpy initialised once for the test process (children are separate processes)."""
+    """Initialise rclpy once for the test process (children are separate processes)."""
     import rclpy
     rclpy.init()
     yield rclpy
@@ -53,7 +53,7 @@ def ros():
 
 @pytest.fixture
 def namespace(request):
-    """A namespace of this test's own, so leftovers of another test can never answer."""
+    """Give the test a namespace of its own, so leftovers of another test never answer."""
     safe = ''.join(c if c.isalnum() else '_' for c in request.node.name)[:60]
     return f'/t{os.getpid()}_{safe}'
 
@@ -69,7 +69,7 @@ def probe(ros, namespace):
 
 @pytest.fixture
 def suite(tmp_path, namespace):
-    """Executables started by a test; stopped with Ctrl-C and checked for a clean exit."""
+    """Start executables for a test; stop them with Ctrl-C and check for a clean exit."""
     from ros_probe import Suite
     s = Suite(tmp_path, namespace)
     yield s

@@ -23,7 +23,7 @@ def seed_p(q):
 
 
 def seed_jacobians(q):
-    """The seed's J1 and J2, written out (an oracle independent of the core's task classes)."""
+    """Write out the seed's J1 and J2 (an oracle independent of the core's task classes)."""
     j1 = np.array([[-math.sin(q[0]), -math.sin(q[1]), -math.sin(q[2])],
                    [math.cos(q[0]), math.cos(q[1]), math.cos(q[2])]])
     j2 = np.array([[math.cos(q[0]), math.cos(q[1]), 0.0]])
@@ -64,7 +64,7 @@ def test_kinematics_node_flags_margins_and_errors_at_seed_configurations(probe, 
              ((0.0, 0.0, PI / 2), [0, 0, 1, 1, 3]),      # both at once (bit mask)
              ((0.3, 0.3, 0.3), [1, 0, 1, 0, 0]),         # stretched: eq. (1)
              ((PI / 2, -PI / 2, 0.4), [0, 1, 1, 0, 0])]  # first two vertical: eq. (2)
-    for k, (q, flags) in enumerate(cases):
+    for q, flags in cases:
         probe.clear()
         # Names in another order than joint_names: matching is by name, never by position.
         order = [2, 0, 1]

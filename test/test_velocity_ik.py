@@ -241,3 +241,21 @@ def test_unknown_method_and_bad_options_are_refused():
         robust_solver(max_joint_speed=-1.0)
     with pytest.raises(ValueError, match='threshold'):
         DampingSchedule(0.0, 0.1)
+
+
+@pytest.mark.parametrize('name', SOLVER_NAMES)
+def test_contributions_add_up_to_the_solution_and_secondary_lies_in_null_space(name):
+    j1, j2 = STACK.jacobians([0.2, 0.9, -0.6])
+    sol = make_solver(name).solve([j1, j2], [[0.3, -0.2], [0.5]])
+    assert_allclose(sum(sol.contributions), sol.qdot, atol=1e-14)
+    if name != 'extended':
+        assert_allclose(j1 @ sol.contributions[1], [0.0, 0.0], atol=1e-12)
+
+
+def test_priority_saturation_of_eq4_keeps_the_primary_exact_next_to_a_singularity():
+    j1, j2 = STACK.jacobians([0.3, 1.1, PI / 2 + 1e-4])
+    sol = make_solver('task_priority').solve([j1, j2], [[0.3, -0.2], [0.5]])
+    assert np.max(np.abs(sol.qdot)) > 100.0
+    qdot, scales = scale_lowest_priority_first(sol.contributions, 2.0)
+    assert np.max(np.abs(qdot)) <= 2.0 + 1e-12 and scales[0] == 1.0 and scales[1] < 0.1
+    assert_allclose(j1 @ qdot, [0.3, -0.2], atol=1e-10)
