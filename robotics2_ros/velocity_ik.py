@@ -161,9 +161,11 @@ class TaskPrioritySolver(VelocitySolver):
         (j1, j2), (v, ydot), n = _check_levels(jacobians, velocities, 2)
         j1_pinv, s1 = pseudoinverse(j1, self.rank_tolerance)
         q_primary = j1_pinv @ v
-        projected = j2 @ (np.eye(n) - j1_pinv @ j1)
-        proj_pinv, s2 = pseudoinverse(projected, self.rank_tolerance)
-        q_secondary = proj_pinv @ (ydot - j2 @ q_primary)
+        p1 = np.eye(n) - j1_pinv @ j1
+        proj_pinv, s2 = pseudoinverse(j2 @ p1, self.rank_tolerance)
+        # (J2 P1)# already lies in range(P1); projecting once more is exact in theory and, in
+        # floating point, cuts the leak into the primary task from eps/sigma^2 to eps/sigma.
+        q_secondary = p1 @ (proj_pinv @ (ydot - j2 @ q_primary))
         sig = (_min_singular(s1, j1.shape[0]), _min_singular(s2, j2.shape[0]))
         return VelocitySolution(q_primary + q_secondary, sig, (0.0, 0.0),
                                 min(sig) <= self.rank_tolerance, (1.0, 1.0),
@@ -185,7 +187,8 @@ class TaskPriorityAlphaSolver(VelocitySolver):
             raise ValueError(f'the alpha form needs a 1-D secondary task, got {j2.shape[0]}-D')
         j1_pinv, s1 = pseudoinverse(j1, self.rank_tolerance)
         q_primary = j1_pinv @ v
-        p1_j2t = (np.eye(n) - j1_pinv @ j1) @ j2[0]
+        p1 = np.eye(n) - j1_pinv @ j1
+        p1_j2t = p1 @ j2[0]
         # J2 P1 J2^T = |P1 J2^T|^2 (P1 symmetric, idempotent).  Taking the norm of the vector
         # rather than sqrt(J2 P1 J2^T) keeps rounding at eps, not sqrt(eps), next to zero.
         sigma2 = float(np.linalg.norm(p1_j2t))
@@ -193,7 +196,7 @@ class TaskPriorityAlphaSolver(VelocitySolver):
         if sigma2 > self.rank_tolerance:
             alpha = float(ydot[0] - j2[0] @ q_primary) / (sigma2 * sigma2)
         sig = (_min_singular(s1, j1.shape[0]), sigma2)
-        q_secondary = alpha * p1_j2t
+        q_secondary = p1 @ (alpha * p1_j2t)  # re-projected, as in TaskPrioritySolver
         return VelocitySolution(q_primary + q_secondary, sig, (0.0, 0.0),
                                 min(sig) <= self.rank_tolerance, (1.0, 1.0),
                                 (q_primary, q_secondary))

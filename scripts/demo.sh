@@ -8,4 +8,4 @@ bash scripts/setup.sh
 # shellcheck disable=SC1091
 source scripts/env.sh
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-exec python scripts/ros2run robotics2_ros showcase "$@"
+exec python scripts/ros2run robotics2_ros demo "$@"

@@ -121,10 +121,10 @@ def test_near_algorithmic_singularities_robust_exact_and_bounded_eq4_exact_relat
     assert_allclose(j1 @ limited.qdot, v, atol=1e-10)
     for name in ('task_priority', 'task_priority_alpha'):
         qdot = make_solver(name).solve([j1, j2], [v, ydot]).qdot
-        # Rounding in P1 is amplified by 1 / sigma^2 next to the singularity: exact only
-        # relative to the (huge) speed, which is the point of the robust variant.
+        # Rounding leaks into the primary task in proportion to the (huge) speed next to the
+        # singularity: exact relative to it, which is the point of the robust variant.
         speed = np.max(np.abs(qdot))
-        assert np.max(np.abs(j1 @ qdot - v)) <= 1e-9 * max(1.0, speed) ** 2 / 1e5 + 1e-10, name
+        assert np.max(np.abs(j1 @ qdot - v)) <= 1e-14 * max(1.0, speed) + 1e-12, name
 
 
 @pytest.mark.parametrize('q', [(0.3, 1.1, PI / 2 + 1e-6), (0.4, 0.4 + 1e-6, 1.2),

@@ -1,0 +1,318 @@
+"""``demo``: the whole suite, one scenario, a rosbag, plots and a summary, in one command.
+
+It starts, as separate processes found through the ament index (like ``ros2 run``):
+kinematics_node, task_priority_controller and arm_simulator in namespace ``/arm3r``,
+rp_simulator in ``/rp``, and ``record --all``; then, for each method (``extended``,
+``task_priority``, ``robust``), it resets the 3R arm to the scenario's start, switches the
+controller's ``method`` parameter, marks the segment on ``/demo/segment`` and plays the
+scenario's 3R part with the ``scenario`` executable, while the RP part plays for the whole run.
+At the end it stops everything with Ctrl-C, reads the bag back, prints the summary table and
+writes summary.md/json and the plots into ``--output``.
+"""
+
+import argparse
+import datetime
+from pathlib import Path
+import sys
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
+from std_msgs.msg import Float64MultiArray, String, UInt8MultiArray
+from std_srvs.srv import Trigger
+
+from robotics2_ros.demo_summary import summarize
+from robotics2_ros.processes import ManagedProcess, share_file
+from robotics2_ros.profiles import load_scenario, ScenarioError
+from robotics2_ros.scenario import resolve_scenario_path
+
+NS_3R = '/arm3r'
+NS_RP = '/rp'
+METHODS = ('extended', 'task_priority', 'robust')
+# Settings of the comparison: a joint-speed bound high enough to show the blow-up, enforced by
+# priority so that eq. (4) keeps its primary task exact when it saturates (see README).
+CONTROLLER_OVERRIDES = {'joint_velocity_limit': 5.0, 'saturation': 'priority',
+                        'command_timeout': 0.2}
+EXPECTED_TOPICS = (
+    f'{NS_3R}/joint_states', f'{NS_3R}/joint_velocity_commands', f'{NS_3R}/command_residuals',
+    f'{NS_3R}/ee_velocity_desired', f'{NS_3R}/second_link_height_rate_desired',
+    f'{NS_3R}/ee_position', f'{NS_3R}/second_link_height', f'{NS_3R}/task_errors',
+    f'{NS_3R}/singularity_flags', f'{NS_3R}/singularity_margins',
+    f'{NS_3R}/ee_position_reference', f'{NS_3R}/second_link_height_reference',
+    f'{NS_RP}/joint_states', f'{NS_RP}/constraint_state', f'{NS_RP}/effort_commands',
+    '/diagnostics', '/demo/segment')
+
+
+class DemoError(RuntimeError):
+    """Something the demo cannot recover from (the message says what and where the logs are)."""
+
+
+def parse_args(argv):
+    """Parse the demo's command line."""
+    parser = argparse.ArgumentParser(
+        prog='demo', description='Run the robotics2_ros suite on a scenario, record a bag, '
+        'print a summary and draw plots.')
+    parser.add_argument('--duration', type=float, default=20.0,
+                        help='approximate total run time in seconds (default 20); the 3R '
+                        'segments share it, at least 2.5 s each')
+    parser.add_argument('--scenario', default='algorithmic_singularity',
+                        help='scenario name (config/scenario_<name>.yaml) or YAML path '
+                        '(default algorithmic_singularity)')
+    parser.add_argument('--output', default=None,
+                        help='output folder for the bag, plots and summary (default '
+                        './robotics2_demo_<date-time>); must not hold a bag already')
+    parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
+                        help='rosbag2 storage format (default mcap)')
+    parser.add_argument('--no-plots', action='store_true', help='do not draw the PNG plots')
+    parser.add_argument('--methods', default=','.join(METHODS),
+                        help='comma-separated controller methods to compare, in order '
+                        f'(default {",".join(METHODS)})')
+    options = parser.parse_args(argv)
+    if options.duration <= 0:
+        parser.error('--duration must be > 0')
+    return options
+
+
+class DemoNode(Node):
+    """In-process helper: parameters, resets, segment markers and the progress line."""
+
+    def __init__(self):
+        super().__init__('demo')
+        self.segment_pub = self.create_publisher(String, '/demo/segment', 10)
+        self.flags = None
+        self.margins = None
+        self.commands = None
+        self.constraint = None
+        self.create_subscription(UInt8MultiArray, f'{NS_3R}/singularity_flags',
+                                 lambda m: setattr(self, 'flags', list(m.data)), 10)
+        self.create_subscription(Float64MultiArray, f'{NS_3R}/singularity_margins',
+                                 lambda m: setattr(self, 'margins', list(m.data)), 10)
+        self.create_subscription(Float64MultiArray, f'{NS_3R}/joint_velocity_commands',
+                                 lambda m: setattr(self, 'commands', list(m.data)), 10)
+        self.create_subscription(Float64MultiArray, f'{NS_RP}/constraint_state',
+                                 lambda m: setattr(self, 'constraint', list(m.data)), 10)
+        self.reset_client = self.create_client(Trigger, f'{NS_3R}/arm_simulator/reset')
+
+
+class Demo:
+    """Runs one demo; ``run()`` returns the process exit code."""
+
+    def __init__(self, options):
+        self.options = options
+        stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
+        self.output = Path(options.output or f'robotics2_demo_{stamp}').resolve()
+        self.bag = self.output / 'bag'
+        self.logs = self.output / 'logs'
+        self.methods = [m.strip() for m in options.methods.split(',') if m.strip()]
+        self.procs = []
+        self.t0 = time.monotonic()
+        self.segment = 'starting'
+        self.node = None
+        self.executor = None
+        self._last_progress = 0.0
+
+    # Processes ----------------------------------------------------------------------------
+
+    def _start(self, name, *args, namespace=None, config=None, params=None, tag=None):
+        params_file = share_file('config', config) if config else None
+        log = self.logs / f'{tag or name}.log'
+        proc = ManagedProcess(name, args, namespace=namespace, params_file=params_file,
+                              params=params, log_path=log)
+        self.procs.append(proc)
+        return proc
+
+    def _check_alive(self):
+        for proc in self.procs:
+            if proc.name != 'scenario' and not proc.running():
+                raise DemoError(f'{proc.label} exited with {proc.proc.returncode}; see '
+                                f'{proc.log_path}:\n{proc.log_text()[-2000:]}')
+
+    # ROS helpers ----------------------------------------------------------------------------
+
+    def _spin_for(self, seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
+            self._progress()
+
+    def _wait(self, predicate, timeout, what):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return
+            self.executor.spin_once(timeout_sec=0.05)
+            self._check_alive()
+        raise DemoError(f'timed out after {timeout:g} s waiting for {what}; logs in '
+                        f'{self.logs}')
+
+    def _future(self, future, timeout, what):
+        self._wait(future.done, timeout, what)
+        return future.result()
+
+    def _set_parameters(self, node_name, values):
+        client = AsyncParameterClient(self.node, node_name)
+        self._wait(lambda: client.services_are_ready(), 20.0, f'{node_name} parameters')
+        results = self._future(client.set_parameters(
+            [Parameter(k, value=v) for k, v in values.items()]), 10.0,
+            f'set_parameters on {node_name}').results
+        for (key, value), result in zip(values.items(), results):
+            if not result.successful:
+                raise DemoError(f'{node_name} refused {key} = {value!r}: {result.reason}')
+
+    def _recorder_has(self, topic):
+        return any(info.node_name == 'recorder'
+                   for info in self.node.get_subscriptions_info_by_topic(topic))
+
+    def _progress(self, force=False):
+        now = time.monotonic()
+        if not force and now - self._last_progress < 1.0:
+            return
+        self._last_progress = now
+        node = self.node
+        flags = node.flags or [0] * 5
+        speed = max((abs(v) for v in node.commands), default=0.0) if node.commands else 0.0
+        sigma = f'{node.margins[3]:.2e}' if node.margins else '   -    '
+        rp = (f'|h| {abs(node.constraint[0]):.1e} m  lambda {node.constraint[2]:+6.2f} N'
+              if node.constraint else 'rp: waiting')
+        line = (f'[demo] t={now - self.t0:5.1f} s  {self.segment:<13s} flags ee={flags[0]} '
+                f'h={flags[1]} ext={flags[2]} alg={flags[3]} case={flags[4]}  '
+                f'sigma(J2P1) {sigma}  max|qdot| {speed:6.3f} rad/s  {rp}')
+        print(line, flush=True)
+
+    # The run --------------------------------------------------------------------------------
+
+    def run(self) -> int:
+        try:
+            scenario = load_scenario(resolve_scenario_path(self.options.scenario))
+        except ScenarioError as err:
+            print(f'[demo] {err}', file=sys.stderr)
+            return 2
+        if 'arm3r' not in scenario.parts:
+            print(f'[demo] scenario {scenario.name} has no arm3r part', file=sys.stderr)
+            return 2
+        if self.bag.exists():
+            print(f'[demo] {self.bag} exists already: choose another --output', file=sys.stderr)
+            return 2
+        self.logs.mkdir(parents=True, exist_ok=True)
+        print(f'[demo] scenario {scenario.name!r}: {scenario.description}')
+        print(f'[demo] output in {self.output} (process logs in {self.logs})')
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+        self.node = DemoNode()
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        code = 0
+        try:
+            self._run(scenario)
+        except DemoError as err:
+            print(f'[demo] FAILED: {err}', file=sys.stderr)
+            code = 1
+        except KeyboardInterrupt:
+            print('\n[demo] interrupted: shutting down', file=sys.stderr)
+            code = 130
+        finally:
+            code = self._shutdown(code)
+        if code == 0:
+            code = self._report()
+        return code
+
+    def _run(self, scenario):
+        arm = scenario.parts['arm3r']
+        per_segment = max(2.5, (self.options.duration - 5.0) / max(1, len(self.methods)))
+        initial = list(arm.initial_positions or (0.2, 0.9, -0.6))
+        self._start('record', '--all', '--output', str(self.bag), '--storage',
+                    self.options.storage)
+        self._start('kinematics_node', namespace=NS_3R, config='kinematics.yaml')
+        self._start('task_priority_controller', namespace=NS_3R,
+                    config='task_priority_controller.yaml', params=CONTROLLER_OVERRIDES)
+        self._start('arm_simulator', namespace=NS_3R, config='arm_simulator.yaml',
+                    params={'initial_positions': str(initial)})
+        if 'rp' in scenario.parts:
+            self._start('rp_simulator', namespace=NS_RP, config='rp_simulator.yaml')
+        print('[demo] waiting for the suite to come up')
+        self._wait(lambda: self.node.reset_client.service_is_ready(), 30.0,
+                   'arm_simulator/reset')
+        wanted = [t for t in EXPECTED_TOPICS if 'rp' in scenario.parts or NS_RP not in t]
+        wanted = [t for t in wanted if arm.references or 'reference' not in t]
+        # Topics that only the scenario player publishes appear when it starts: the recorder
+        # discovers them then; the rest must be subscribed before anything happens.
+        early = [t for t in wanted if t not in (
+            f'{NS_3R}/ee_velocity_desired', f'{NS_3R}/second_link_height_rate_desired',
+            f'{NS_3R}/ee_position_reference', f'{NS_3R}/second_link_height_reference',
+            f'{NS_RP}/effort_commands')]
+        self._wait(lambda: all(self._recorder_has(t) for t in early), 30.0,
+                   'the recorder to subscribe to ' + ', '.join(early))
+        total = per_segment * len(self.methods) + 1.0 * len(self.methods) + 1.0
+        if 'rp' in scenario.parts:
+            self._start('scenario', self.options.scenario, '--part', 'rp', '--duration',
+                        f'{total:.3f}', tag='scenario_rp')
+        for method in self.methods:
+            self.segment = method
+            self._set_parameters(f'{NS_3R}/task_priority_controller', {'method': method})
+            self._set_parameters(f'{NS_3R}/arm_simulator', {'initial_positions': initial})
+            response = self._future(self.node.reset_client.call_async(Trigger.Request()), 10.0,
+                                    'arm_simulator/reset')
+            if not response.success:
+                raise DemoError(f'arm_simulator/reset failed: {response.message}')
+            self._spin_for(0.3)
+            self.node.segment_pub.publish(String(data=method))
+            print(f'[demo] segment {method}: {per_segment:.1f} s')
+            player = self._start('scenario', self.options.scenario, '--part', 'arm3r',
+                                 '--duration', f'{per_segment:.3f}', tag=f'scenario_{method}')
+            self._wait(lambda p=player: not p.running(), per_segment + 30.0,
+                       f'the {method} scenario to finish')
+            if player.proc.returncode != 0:
+                raise DemoError(f'scenario for {method} exited {player.proc.returncode}: '
+                                f'{player.log_text()[-1500:]}')
+            self._spin_for(0.5)
+            self._progress(force=True)
+        self.segment = 'done'
+        self.node.segment_pub.publish(String(data='done'))
+        self._spin_for(0.5)
+
+    def _shutdown(self, code):
+        print('[demo] stopping the suite')
+        # Players and the suite first, the recorder last so that it sees everything.
+        for proc in sorted(self.procs, key=lambda p: p.name == 'record'):
+            exit_code = proc.stop()
+            if exit_code not in (0, None) and code == 0:
+                print(f'[demo] {proc.label} exited {exit_code}; see {proc.log_path}',
+                      file=sys.stderr)
+                code = 1
+        if self.node is not None:
+            self.executor.remove_node(self.node)
+            self.node.destroy_node()
+            self.executor.shutdown()
+        rclpy.try_shutdown()
+        return code
+
+    def _report(self) -> int:
+        from robotics2_ros.bag_io import read_bag
+        summary = summarize(read_bag(self.bag), NS_3R, NS_RP)
+        table = summary.table()
+        (self.output / 'summary.md').write_text(
+            f'# Demo summary: scenario {self.options.scenario}\n\n{table}\n')
+        (self.output / 'summary.json').write_text(summary.to_json())
+        print('\n' + table + '\n')
+        print(f'[demo] bag:     {self.bag}')
+        print(f'[demo] summary: {self.output / "summary.md"}')
+        if not self.options.no_plots:
+            from robotics2_ros.plot import make_figures
+            paths = make_figures(self.bag, self.output / 'plots')
+            for path in paths:
+                print(f'[demo] plot:    {path}')
+        return 0
+
+
+def main(args=None):
+    """Entry point of the ``demo`` executable."""
+    argv = remove_ros_args(args if args is not None else sys.argv)[1:]
+    sys.exit(Demo(parse_args(argv)).run())
+
+
+if __name__ == '__main__':
+    main()
