@@ -1,0 +1,413 @@
+"""Fixed-step integration of the constrained RP arm, with constraint-drift control.
+
+The state is the tuple ``(q1 [rad], q2 [m], q1dot [rad/s], q2dot [m/s])`` of Python floats.
+``RPIntegrator`` advances it by one step of ``dt`` seconds under a constant input
+``u = (tau1 [N m], f2 [N])`` using the scalar kernel of ``rp_dynamics.RPArm`` (no numpy in
+the hot loop). The index-3 DAE ``B qdd + c + g = u + A^T lambda, h(q) = 0`` is integrated
+as the ODE ``A qdd + Adot qdot = 0`` (index 1), whose solution drifts off ``h = 0``; the
+drift is controlled by one of the ``STABILIZATION_MODES``:
+
+* ``'none'``: no correction (for measurements);
+* ``'baumgarte'``: the constraint row becomes
+  ``A qdd + Adot qdot + 2 alpha A qdot + beta^2 h = 0`` (J. Baumgarte, 1972), so the
+  residual obeys ``e'' + 2 alpha e' + beta^2 e = 0``;
+* ``'projection'``: after each step, ``q`` is put back on ``h(q) = 0`` by
+  ``q2 = k / cos q1`` and ``qdot`` onto ``A qdot = 0`` by the dynamically consistent
+  (``B``-orthogonal) projector ``I - A_B^# A``.
+
+Measured drift and cost figures are in ``docs/rp-integration.md``. Never imports rclpy.
+"""
+
+from dataclasses import dataclass
+import math
+
+from robotics2_ros.rp_dynamics import ConstraintDomainError, Q1_LIMIT, RPArm
+
+#: Accepted integrator names: classical 4th-order Runge-Kutta, semi-implicit Euler (the
+#: velocity-level scheme of MuJoCo's default integrator) and explicit Euler.
+INTEGRATORS = ('rk4', 'semi_implicit_euler', 'euler')
+
+#: Accepted drift-control modes.
+STABILIZATION_MODES = ('none', 'baumgarte', 'projection')
+
+#: Default Baumgarte gains [1/s]: critically damped (alpha = beta), time constant 0.1 s,
+#: slow compared with a 1 ms step and fast compared with the arm's motion.
+DEFAULT_BAUMGARTE_ALPHA = 10.0
+DEFAULT_BAUMGARTE_BETA = 10.0
+
+#: Bound on ``|s|_max dt``, where ``s`` are the roots of ``s^2 + 2 alpha s + beta^2``: the
+#: constraint-error dynamics must be slow against the step (a sanity bound, not a proof of
+#: stability of every integrator).
+MAX_BAUMGARTE_RATE_TIMES_DT = 0.5
+
+_INF = math.inf
+
+
+@dataclass(frozen=True)
+class Stabilization:
+    """Constraint-drift control of ``RPIntegrator`` (immutable, validated).
+
+    Attributes
+    ----------
+    mode : str
+        One of ``STABILIZATION_MODES``; default ``'projection'``.
+    alpha : float
+        Baumgarte damping [1/s], ``> 0``; used by ``'baumgarte'`` only.
+    beta : float
+        Baumgarte stiffness [1/s], ``> 0``; used by ``'baumgarte'`` only.
+
+    Raises
+    ------
+    ValueError
+        Naming the bad value and the accepted set or range.
+    """
+
+    mode: str = 'projection'
+    alpha: float = DEFAULT_BAUMGARTE_ALPHA
+    beta: float = DEFAULT_BAUMGARTE_BETA
+
+    def __post_init__(self):
+        """Validate ``mode`` and the gains."""
+        if self.mode not in STABILIZATION_MODES:
+            raise ValueError(
+                f'stabilization mode {self.mode!r} is not one of {STABILIZATION_MODES}')
+        for name in ('alpha', 'beta'):
+            value = getattr(self, name)
+            try:
+                value = float(value)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(
+                    f'Baumgarte {name} must be a finite number > 0 [1/s], got {value!r}'
+                ) from exc
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(
+                    f'Baumgarte {name} must be a finite number > 0 [1/s], got {value!r}')
+            object.__setattr__(self, name, value)
+
+    @property
+    def max_error_rate(self):
+        """Largest ``|s|`` [1/s] over the roots of ``s^2 + 2 alpha s + beta^2 = 0``."""
+        alpha, beta = self.alpha, self.beta
+        if alpha >= beta:
+            return alpha + math.sqrt(alpha * alpha - beta * beta)
+        return beta
+
+
+@dataclass(frozen=True)
+class StateMonitor:
+    """Constraint residuals and energies of one state (see ``monitor_state``).
+
+    Attributes
+    ----------
+    position_residual : float
+        ``|h(q)|`` [m].
+    velocity_residual : float
+        ``|A(q) qdot|`` [m/s].
+    kinetic_energy : float
+        ``T`` [J].
+    potential_energy : float
+        ``U`` [J] (zero without gravity).
+    """
+
+    position_residual: float
+    velocity_residual: float
+    kinetic_energy: float
+    potential_energy: float
+
+
+def monitor_state(arm, state):
+    """Return the ``StateMonitor`` of ``state = (q1, q2, q1dot, q2dot)`` for ``arm``.
+
+    Example
+    -------
+    >>> from robotics2_ros.rp_dynamics import RPArmParams
+    >>> arm = RPArm(RPArmParams(0.5, 0.2, 2.0, 0.3, 1.0))
+    >>> monitor_state(arm, (0.0, 1.0, 0.0, 0.0)).position_residual
+    0.0
+    """
+    q1, q2, dq1, dq2 = state
+    q, qdot = (q1, q2), (dq1, dq2)
+    return StateMonitor(
+        position_residual=abs(arm.constraint(q)),
+        velocity_residual=abs(float(arm.constraint_jacobian(q)[0] @ qdot)),
+        kinetic_energy=arm.kinetic_energy(q, qdot),
+        potential_energy=arm.potential_energy(q),
+    )
+
+
+def consistent_initial_state(arm, q1, q1dot):
+    """Return the state tuple on the constraint with the given ``q1`` [rad], ``q1dot`` [rad/s].
+
+    See ``RPArm.consistent_state`` (raises ``ConstraintDomainError`` near ``|q1| = pi/2``).
+    """
+    q, qdot = arm.consistent_state(q1, q1dot)
+    return float(q[0]), float(q[1]), float(qdot[0]), float(qdot[1])
+
+
+def _domain_error(state, u, cause=None):
+    """Build the ConstraintDomainError (or ValueError for a bad ``u``) for a failed step."""
+    tau1, f2 = u
+    if not (math.isfinite(tau1) and math.isfinite(f2)):
+        return ValueError(f'u = (tau1, f2) must be finite, got {(tau1, f2)!r}')
+    detail = f' ({type(cause).__name__}: {cause})' if cause is not None else ''
+    return ConstraintDomainError(
+        f'state {tuple(state)!r} is outside the domain |q1| <= {Q1_LIMIT!r} rad, q2 > 0, '
+        f'all finite{detail}')
+
+
+class RPIntegrator:
+    """Fixed-step integrator of the constrained RP arm (immutable configuration).
+
+    Parameters
+    ----------
+    arm : RPArm
+        The model.
+    dt : float
+        Step [s], finite and ``> 0``.
+    integrator : str
+        One of ``INTEGRATORS``: ``'rk4'`` (4 kernel calls per step, 4th order),
+        ``'semi_implicit_euler'`` (1 call: ``qdot += dt qdd(q, qdot)``, then
+        ``q += dt qdot``; about 3 times cheaper than RK4. It is symplectic only for a
+        constant mass matrix without constraints: here ``B`` depends on ``q2`` and the
+        constraint enters through ``A qdd = -Adot qdot``, so it is merely first order and
+        its energy error grows secularly, see ``docs/rp-integration.md``), ``'euler'``
+        (1 call, explicit, for comparison; its energy grows fastest).
+    stabilization : Stabilization or None
+        Drift control; ``None`` means ``Stabilization()`` (projection).
+
+    Raises
+    ------
+    ValueError
+        Bad ``dt``, integrator name, or Baumgarte gains too stiff for ``dt``
+        (``Stabilization.max_error_rate * dt > MAX_BAUMGARTE_RATE_TIMES_DT``).
+
+    Example
+    -------
+    >>> from robotics2_ros.rp_dynamics import RPArmParams
+    >>> arm = RPArm(RPArmParams(0.5, 0.2, 2.0, 0.3, 1.0))
+    >>> sim = RPIntegrator(arm, 1e-3)
+    >>> state = sim.run(consistent_initial_state(arm, 0.3, 0.5), (0.0, 0.0), 1000)
+    >>> monitor_state(arm, state).position_residual < 1e-12
+    True
+    """
+
+    __slots__ = ('_arm', '_dt', '_integrator', '_stabilization', '_step')
+
+    def __init__(self, arm, dt, integrator='rk4', stabilization=None):
+        """Validate the configuration and build the step function."""
+        if not isinstance(arm, RPArm):
+            raise TypeError(f'arm must be an RPArm, got {type(arm).__name__}')
+        try:
+            dt = float(dt)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f'dt must be a finite number > 0 [s], got {dt!r}') from exc
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f'dt must be a finite number > 0 [s], got {dt!r}')
+        if integrator not in INTEGRATORS:
+            raise ValueError(f'integrator {integrator!r} is not one of {INTEGRATORS}')
+        if stabilization is None:
+            stabilization = Stabilization()
+        if not isinstance(stabilization, Stabilization):
+            raise TypeError(
+                f'stabilization must be a Stabilization, got {type(stabilization).__name__}')
+        if (stabilization.mode == 'baumgarte'
+                and stabilization.max_error_rate * dt > MAX_BAUMGARTE_RATE_TIMES_DT):
+            raise ValueError(
+                f'Baumgarte gains alpha={stabilization.alpha!r}, beta={stabilization.beta!r} '
+                f'[1/s] are too stiff for dt={dt!r} s: need max|s| * dt <= '
+                f'{MAX_BAUMGARTE_RATE_TIMES_DT} (max|s| = {stabilization.max_error_rate!r})')
+        object.__setattr__(self, '_arm', arm)
+        object.__setattr__(self, '_dt', dt)
+        object.__setattr__(self, '_integrator', integrator)
+        object.__setattr__(self, '_stabilization', stabilization)
+        object.__setattr__(self, '_step', _make_step(arm, dt, integrator, stabilization))
+
+    def __setattr__(self, name, value):
+        """Refuse every assignment: the configuration is immutable."""
+        raise AttributeError(f'RPIntegrator is immutable, cannot set {name!r}')
+
+    @property
+    def arm(self):
+        """The ``RPArm`` model."""
+        return self._arm
+
+    @property
+    def dt(self):
+        """Step [s]."""
+        return self._dt
+
+    @property
+    def integrator(self):
+        """Integrator name, one of ``INTEGRATORS``."""
+        return self._integrator
+
+    @property
+    def stabilization(self):
+        """The ``Stabilization`` in use."""
+        return self._stabilization
+
+    def step(self, state, u):
+        """Advance ``state`` by one step ``dt`` under the constant input ``u``.
+
+        Parameters
+        ----------
+        state : sequence of 4 floats
+            ``(q1 [rad], q2 [m], q1dot [rad/s], q2dot [m/s])``.
+        u : sequence of 2 floats
+            ``(tau1 [N m], f2 [N])``, held constant over the step.
+
+        Returns
+        -------
+        tuple of 4 floats
+            The new state (after drift control).
+
+        Raises
+        ------
+        ConstraintDomainError
+            If the new state leaves the domain or is not finite (never returns NaN).
+        ValueError
+            If ``u`` is not finite.
+        """
+        q1, q2, dq1, dq2 = state
+        tau1, f2 = u
+        try:
+            return self._step(float(q1), float(q2), float(dq1), float(dq2),
+                              float(tau1), float(f2))
+        except ConstraintDomainError:
+            raise
+        except (ArithmeticError, ValueError) as exc:
+            raise _domain_error(state, u, exc) from exc
+
+    def run(self, state, u, n_steps):
+        """Apply ``step`` ``n_steps`` times with the constant input ``u``; return the state."""
+        if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 0:
+            raise ValueError(f'n_steps must be an int >= 0, got {n_steps!r}')
+        step = self._step
+        q1, q2, dq1, dq2 = (float(v) for v in state)
+        tau1, f2 = float(u[0]), float(u[1])
+        try:
+            for _ in range(n_steps):
+                q1, q2, dq1, dq2 = step(q1, q2, dq1, dq2, tau1, f2)
+        except ConstraintDomainError:
+            raise
+        except (ArithmeticError, ValueError) as exc:
+            raise _domain_error((q1, q2, dq1, dq2), u, exc) from exc
+        return q1, q2, dq1, dq2
+
+
+def step(arm, state, u, dt, integrator='rk4', stabilization=None):
+    """Advance ``state`` by one step (convenience wrapper; build an ``RPIntegrator`` in loops).
+
+    Same arguments and errors as ``RPIntegrator`` and ``RPIntegrator.step``.
+    """
+    return RPIntegrator(arm, dt, integrator, stabilization).step(state, u)
+
+
+def _make_projector(arm):
+    """Return ``project(q1, dq1, dq2) -> (q1, q2, dq1, dq2)`` on plain floats.
+
+    Position: on the domain the constraint manifold is the graph ``q2 = k / cos q1``, so
+    setting ``q2`` from ``q1`` is an exact projection (``|h|`` at rounding level) for one
+    division, with no iteration; ``q1``, the independent coordinate, is kept. (A
+    ``B``-metric Gauss-Newton step ``q -= A_B^# h`` would also move ``q1`` but is only
+    first-order exact, so it leaves ``O(h^2)`` behind and needs iterating.)
+    Velocity: ``qdot <- (I - A_B^# A) qdot`` with ``A_B^# = B^-1 A^T / (A B^-1 A^T)``
+    evaluated at the projected ``q``: the ``B``-orthogonal projection onto ``A qdot = 0``,
+    i.e. the admissible velocity closest to ``qdot`` in kinetic-energy norm.
+    """
+    params = arm.params
+    k = params.line_x
+    m2 = params.link2_mass
+    d = params.link2_com_offset
+    inertia = params.effective_link1_inertia + params.link2_inertia
+    cos = math.cos
+    sin = math.sin
+
+    def project(q1, dq1, dq2):
+        c = cos(q1)
+        s = sin(q1)
+        q2 = k / c
+        a1 = -q2 * s
+        r = q2 - d
+        x1 = a1 / (inertia + m2 * r * r)
+        x2 = c / m2
+        scale = (a1 * dq1 + c * dq2) / (a1 * x1 + c * x2)
+        return q1, q2, dq1 - x1 * scale, dq2 - x2 * scale
+
+    return project
+
+
+def project_state(arm, state):
+    """Project ``state = (q1, q2, q1dot, q2dot)`` onto ``h(q) = 0`` and ``A qdot = 0``.
+
+    The same projection as ``Stabilization('projection')`` (see ``_make_projector``):
+    ``q2 = k / cos q1``, then ``qdot <- (I - A_B^# A) qdot``. Returns a tuple of 4 floats.
+
+    Raises
+    ------
+    ConstraintDomainError
+        If ``state`` is not finite or ``q1`` is outside the domain (``q2`` is replaced, so
+        its value does not matter).
+    """
+    q1, q2, dq1, dq2 = (float(v) for v in state)
+    if not (abs(q1) <= Q1_LIMIT and abs(dq1) < _INF and abs(dq2) < _INF):
+        raise _domain_error((q1, q2, dq1, dq2), (0.0, 0.0))
+    return _make_projector(arm)(q1, dq1, dq2)
+
+
+def _make_step(arm, dt, integrator, stabilization):
+    """Return ``step(q1, q2, dq1, dq2, tau1, f2) -> (q1, q2, dq1, dq2)`` on plain floats."""
+    kernel = arm.acceleration_kernel
+    q1_limit = Q1_LIMIT
+    mode = stabilization.mode
+    if mode == 'baumgarte':
+        two_alpha = 2.0 * stabilization.alpha
+        beta_sq = stabilization.beta * stabilization.beta
+    else:
+        two_alpha = beta_sq = 0.0
+    half_dt = 0.5 * dt
+    sixth_dt = dt / 6.0
+
+    project = _make_projector(arm) if mode == 'projection' else None
+
+    def finish(q1, q2, dq1, dq2, tau1, f2):
+        if not (abs(q1) <= q1_limit and 0.0 < q2 < _INF
+                and abs(dq1) < _INF and abs(dq2) < _INF):
+            raise _domain_error((q1, q2, dq1, dq2), (tau1, f2))
+        if project is not None:
+            return project(q1, dq1, dq2)
+        return q1, q2, dq1, dq2
+
+    if integrator == 'rk4':
+        def step_fn(q1, q2, dq1, dq2, tau1, f2):
+            a1, a2, _ = kernel(q1, q2, dq1, dq2, tau1, f2, 0.0, two_alpha, beta_sq)
+            v1b = dq1 + half_dt * a1
+            v2b = dq2 + half_dt * a2
+            b1, b2, _ = kernel(q1 + half_dt * dq1, q2 + half_dt * dq2, v1b, v2b,
+                               tau1, f2, 0.0, two_alpha, beta_sq)
+            v1c = dq1 + half_dt * b1
+            v2c = dq2 + half_dt * b2
+            c1, c2, _ = kernel(q1 + half_dt * v1b, q2 + half_dt * v2b, v1c, v2c,
+                               tau1, f2, 0.0, two_alpha, beta_sq)
+            v1d = dq1 + dt * c1
+            v2d = dq2 + dt * c2
+            d1, d2, _ = kernel(q1 + dt * v1c, q2 + dt * v2c, v1d, v2d,
+                               tau1, f2, 0.0, two_alpha, beta_sq)
+            return finish(
+                q1 + sixth_dt * (dq1 + 2.0 * (v1b + v1c) + v1d),
+                q2 + sixth_dt * (dq2 + 2.0 * (v2b + v2c) + v2d),
+                dq1 + sixth_dt * (a1 + 2.0 * (b1 + c1) + d1),
+                dq2 + sixth_dt * (a2 + 2.0 * (b2 + c2) + d2),
+                tau1, f2)
+    elif integrator == 'semi_implicit_euler':
+        def step_fn(q1, q2, dq1, dq2, tau1, f2):
+            a1, a2, _ = kernel(q1, q2, dq1, dq2, tau1, f2, 0.0, two_alpha, beta_sq)
+            dq1 += dt * a1
+            dq2 += dt * a2
+            return finish(q1 + dt * dq1, q2 + dt * dq2, dq1, dq2, tau1, f2)
+    else:
+        def step_fn(q1, q2, dq1, dq2, tau1, f2):
+            a1, a2, _ = kernel(q1, q2, dq1, dq2, tau1, f2, 0.0, two_alpha, beta_sq)
+            return finish(q1 + dt * dq1, q2 + dt * dq2, dq1 + dt * a1, dq2 + dt * a2,
+                          tau1, f2)
+    return step_fn
