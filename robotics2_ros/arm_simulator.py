@@ -78,7 +78,7 @@ class ArmSimulator(Node):
             self.command = read_array(msg, self.n, 'joint_velocity_commands')
             self.command_time = time.monotonic()
         except InputError as err:
-            self.log.warn('command', f'command dropped: {err}')
+            self.log.warn(f'joint_velocity_commands dropped: {err}')
 
     def _on_step(self):
         fresh = time.monotonic() - self.command_time <= self.params['command_timeout']

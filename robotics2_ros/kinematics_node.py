@@ -124,20 +124,20 @@ class KinematicsNode(Node):
         try:
             self.ee_reference = read_finite((msg.point.x, msg.point.y), 'ee_position_reference')
         except InputError as err:
-            self.log.warn('ee_reference', f'dropped: {err}')
+            self.log.warn(f'ee_position_reference dropped: {err}')
 
     def _on_height_reference(self, msg):
         try:
             self.height_reference = float(read_finite((msg.data,),
                                                       'second_link_height_reference')[0])
         except InputError as err:
-            self.log.warn('height_reference', f'dropped: {err}')
+            self.log.warn(f'second_link_height_reference dropped: {err}')
 
     def _on_joint_states(self, msg):
         try:
             q, _ = self.reader.read(msg)
         except InputError as err:
-            self.log.warn('joint_states', f'joint_states dropped: {err}')
+            self.log.warn(f'joint_states dropped: {err}')
             return
         q_abs = self.stack.absolute(q)
         ee_task, height_task = self.stack.tasks

@@ -82,25 +82,28 @@ def main_for(node_class, name: str):
 
 
 class ThrottledLog:
-    """Log a problem at once, then at most once per ``period`` per key, counting repeats.
+    """Log a problem at once, then at most once per ``period`` per problem, counting repeats.
 
     rclpy's ``throttle_duration_sec`` throttles per call site, so two different problems
-    logged from one place would hide each other; this keys on the problem instead.
+    logged from one place would hide each other; this keys on the problem (by default the
+    message text itself).  At most ``max_keys`` problems are remembered, so a stream of
+    ever-different messages cannot grow memory.
     """
 
-    def __init__(self, logger, period: float = 2.0):
+    def __init__(self, logger, period: float = 2.0, max_keys: int = 256):
         self.logger = logger
         self.period = period
+        self.max_keys = max_keys
         self._last = {}
         self._suppressed = {}
 
-    def warn(self, key: str, message: str) -> None:
-        """Warn about ``key`` with ``message`` unless it was reported less than a period ago."""
-        self._emit(self.logger.warning, key, message)
+    def warn(self, message: str, key: str = None) -> None:
+        """Warn with ``message`` unless the same problem was reported less than a period ago."""
+        self._emit(self.logger.warning, key or message, message)
 
-    def error(self, key: str, message: str) -> None:
+    def error(self, message: str, key: str = None) -> None:
         """Like ``warn`` at ERROR level."""
-        self._emit(self.logger.error, key, message)
+        self._emit(self.logger.error, key or message, message)
 
     def _emit(self, log, key, message):
         now = time.monotonic()
@@ -111,4 +114,8 @@ class ThrottledLog:
         repeats = self._suppressed.pop(key, 0)
         suffix = f' ({repeats} more since the last report)' if repeats else ''
         log(message + suffix)
+        if len(self._last) >= self.max_keys and key not in self._last:
+            oldest = min(self._last, key=self._last.get)
+            self._last.pop(oldest)
+            self._suppressed.pop(oldest, None)
         self._last[key] = now

@@ -63,7 +63,7 @@ class ManagedProcess:
                                      stdin=subprocess.DEVNULL, start_new_session=True)
 
     def running(self) -> bool:
-        """True while the process has not exited."""
+        """Tell whether the process is still running."""
         return self.proc.poll() is None
 
     def wait(self, timeout: Optional[float] = None) -> int:
@@ -84,5 +84,5 @@ class ManagedProcess:
         return self.proc.returncode
 
     def log_text(self) -> str:
-        """What the process wrote so far."""
+        """Return what the process wrote so far."""
         return self.log_path.read_text(errors='replace') if self.log_path else ''

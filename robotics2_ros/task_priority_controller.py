@@ -172,20 +172,20 @@ class TaskPriorityController(Node):
             v = read_finite((msg.twist.linear.x, msg.twist.linear.y), 'ee_velocity_desired')
             self.ee_velocity.set(v, self._stamp_or_none(msg.header, 'ee_velocity_desired'))
         except InputError as err:
-            self.log.warn('ee_velocity', f'ee_velocity_desired dropped: {err}')
+            self.log.warn(f'ee_velocity_desired dropped: {err}')
 
     def _on_height_rate(self, msg):
         try:
             self.height_rate.set(read_finite((msg.data,), 'second_link_height_rate_desired'))
         except InputError as err:
-            self.log.warn('height_rate', f'second_link_height_rate_desired dropped: {err}')
+            self.log.warn(f'second_link_height_rate_desired dropped: {err}')
 
     def _on_task_errors(self, msg):
         # NaN entries mean "no reference yet" (kinematics node): they count as zero error.
         data = np.asarray(msg.data, dtype=float)
         if data.shape != (3,) or np.any(np.isinf(data)):
-            self.log.warn('task_errors', f'task_errors dropped: expected 3 finite or NaN '
-                          f'entries, got {data.tolist()}')
+            self.log.warn(f'task_errors dropped: expected 3 finite or NaN entries, got '
+                          f'{data.tolist()}', key='task_errors')
             return
         self.task_errors.set(np.nan_to_num(data, nan=0.0))
 
@@ -207,7 +207,7 @@ class TaskPriorityController(Node):
         try:
             q, _ = self.reader.read(msg)
         except InputError as err:
-            self.log.warn('joint_states', f'joint_states dropped: {err}')
+            self.log.warn(f'joint_states dropped: {err}')
             return
         self.last_joint_states = time.monotonic()
         self.watchdog_active = False
@@ -221,7 +221,7 @@ class TaskPriorityController(Node):
         else:
             qdot, scale = scale_to_limit(solution.qdot, limit)
         if not np.all(np.isfinite(qdot)):  # never expected; never commanded either
-            self.log.error('nonfinite', f'solver produced {qdot.tolist()}; sending zeros')
+            self.log.error(f'solver produced {qdot.tolist()}; sending zeros', key='nonfinite')
             qdot = np.zeros(self.n)
         self.last_scale = min(scale, min(solution.task_scale))
         self.last_solution = solution
@@ -235,7 +235,7 @@ class TaskPriorityController(Node):
         if time.monotonic() - self.last_joint_states <= self.params['command_timeout']:
             return
         if not self.watchdog_active and self.last_joint_states > -math.inf:
-            self.log.warn('watchdog', 'joint_states stopped: commanding zero velocity')
+            self.log.warn('joint_states stopped: commanding zero velocity')
         self.watchdog_active = True
         self.pub_cmd.publish(float64_array(self.zero))
 

@@ -1,0 +1,221 @@
+"""Bad input to the 3R nodes: each is logged, nothing unsafe is commanded, the node goes on."""
+
+import math
+import time
+
+from geometry_msgs.msg import PointStamped, TwistStamped
+from builtin_interfaces.msg import Time
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray, UInt8MultiArray
+
+from executables import executable_path, start, stop
+
+pytestmark = pytest.mark.integration
+NAMES = ['joint1', 'joint2', 'joint3']
+Q = (0.2, 0.9, -0.6)
+NAN, INF = math.nan, math.inf
+
+
+def joint_state(names=NAMES, positions=Q, velocities=()):
+    msg = JointState()
+    msg.name = list(names)
+    msg.position = [float(v) for v in positions]
+    msg.velocity = [float(v) for v in velocities]
+    return msg
+
+
+BAD_JOINT_STATES = [
+    (joint_state(positions=(0.2, NAN, -0.6)), 'joint2 is not finite'),
+    (joint_state(positions=(0.2, INF, -0.6)), 'joint2 is not finite'),
+    (joint_state(velocities=(0.0, 0.0, NAN)), 'velocity of joint3 is not finite'),
+    (joint_state(names=NAMES[:2], positions=Q[:2]), 'lacks joint(s) joint3'),
+    (joint_state(names=NAMES + ['gripper'], positions=Q + (0.0,)), 'unknown joint(s) gripper'),
+    (joint_state(names=['joint1', 'joint1', 'joint3']), "joint 'joint1' twice"),
+    (joint_state(positions=Q[:2]), '3 names but 2 positions'),
+    (joint_state(velocities=(0.0, 0.0)), '3 names but 2 velocities'),
+]
+
+
+def wait_log(suite, name, text, timeout=5.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if text in suite.log(name):
+            return True
+        time.sleep(0.05)
+    return text in suite.log(name)
+
+
+def test_kinematics_node_drops_bad_joint_states_and_references_then_goes_on(probe, suite):
+    suite.start('kinematics_node')
+    for topic, kind in (('singularity_flags', UInt8MultiArray),
+                        ('task_errors', Float64MultiArray), ('ee_position', PointStamped)):
+        probe.subscribe(topic, kind)
+    js = probe.publisher('joint_states', JointState)
+    ref = probe.publisher('ee_position_reference', PointStamped)
+    href = probe.publisher('second_link_height_reference', Float64)
+    for pub in (js, ref, href):
+        probe.wait_for_subscribers(pub)
+    for msg, reason in BAD_JOINT_STATES:
+        probe.clear()
+        js.publish(msg)
+        assert wait_log(suite, 'kinematics_node', reason), reason
+        time.sleep(0.2)
+        assert probe.received('ee_position') == [], f'published for a bad message: {reason}'
+    # Bad references are dropped, a valid one far outside the workspace gives big finite errors.
+    bad_ref = PointStamped()
+    bad_ref.point.x = NAN
+    ref.publish(bad_ref)
+    href.publish(Float64(data=INF))
+    assert wait_log(suite, 'kinematics_node', 'ee_position_reference')
+    assert wait_log(suite, 'kinematics_node', 'second_link_height_reference')
+    far = PointStamped()
+    far.point.x, far.point.y = 1e6, -1e6
+    ref.publish(far)
+    time.sleep(0.3)
+    probe.clear()
+    js.publish(joint_state())
+    errors = probe.wait_for_messages('task_errors')[0].data
+    assert errors[0] == pytest.approx(1e6 - (math.cos(0.2) + math.cos(0.9) + math.cos(-0.6)))
+    assert math.isnan(errors[2]), 'the bad height reference must not have been taken'
+    assert list(probe.wait_for_messages('singularity_flags')[0].data) == [0, 0, 0, 0, 0]
+
+
+def command(probe, js, q=Q):
+    probe.clear('joint_velocity_commands')
+    js.publish(joint_state(positions=q))
+    return np.array(probe.wait_for_messages('joint_velocity_commands')[0].data)
+
+
+def twist(probe, vx, vy, stamp=None):
+    msg = TwistStamped()
+    msg.header.stamp = stamp if stamp is not None else probe.node.get_clock().now().to_msg()
+    msg.twist.linear.x, msg.twist.linear.y = vx, vy
+    return msg
+
+
+def test_controller_rejects_bad_input_and_commands_nothing_unsafe(probe, suite):
+    suite.start('task_priority_controller', params={'command_timeout': 0.5,
+                                                    'watchdog_rate_hz': 2.0})
+    probe.subscribe('joint_velocity_commands', Float64MultiArray)
+    js = probe.publisher('joint_states', JointState)
+    vel = probe.publisher('ee_velocity_desired', TwistStamped)
+    rate = probe.publisher('second_link_height_rate_desired', Float64)
+    errs = probe.publisher('task_errors', Float64MultiArray)
+    for pub in (js, vel, rate, errs):
+        probe.wait_for_subscribers(pub)
+    # Bad joint_states: no command for them, a valid one is answered normally.
+    for msg, reason in BAD_JOINT_STATES:
+        probe.clear()
+        js.publish(msg)
+        assert wait_log(suite, 'task_priority_controller', reason), reason
+    time.sleep(0.2)
+    assert all(list(m.data) == [0.0] * 3 for m in probe.received('joint_velocity_commands'))
+    assert np.all(command(probe, js) == 0.0)  # no desired velocity yet: hold still
+    # A valid velocity, then a NaN one: the NaN is dropped, the valid one stays in force.
+    vel.publish(twist(probe, 0.1, 0.05))
+    time.sleep(0.1)
+    good = command(probe, js)
+    assert np.max(np.abs(good)) > 0.01
+    vel.publish(twist(probe, NAN, 0.0))
+    rate.publish(Float64(data=INF))
+    errs.publish(Float64MultiArray(data=[INF, 0.0, 0.0]))
+    errs.publish(Float64MultiArray(data=[0.0, 0.0]))
+    for text in ('ee_velocity_desired dropped', 'second_link_height_rate_desired dropped',
+                 'task_errors dropped'):
+        assert wait_log(suite, 'task_priority_controller', text), text
+    np.testing.assert_allclose(command(probe, js), good, atol=1e-12)
+    # Stamps: older than command_timeout -> zero; in the future -> refused; zero -> by receipt.
+    now = probe.node.get_clock().now()
+    old = (now - rclpy_duration(1.0)).to_msg()
+    vel.publish(twist(probe, 0.1, 0.05, stamp=old))
+    time.sleep(0.1)
+    assert np.all(command(probe, js) == 0.0), 'a stale desired velocity must count as zero'
+    future = (now + rclpy_duration(5.0)).to_msg()
+    vel.publish(twist(probe, 0.3, 0.0, stamp=future))
+    assert wait_log(suite, 'task_priority_controller', 'in the future')
+    assert np.all(command(probe, js) == 0.0)
+    vel.publish(twist(probe, 0.1, 0.05, stamp=Time()))
+    time.sleep(0.1)
+    np.testing.assert_allclose(command(probe, js), good, atol=1e-12)
+    # Desired velocities that would exceed the limit are scaled, direction kept.
+    vel.publish(twist(probe, 1e6, -2e6))
+    time.sleep(0.1)
+    huge = command(probe, js)
+    assert np.max(np.abs(huge)) == pytest.approx(2.0, abs=1e-12)
+    vel.publish(twist(probe, 1.0, -2.0))
+    time.sleep(0.1)
+    unit = command(probe, js)
+    np.testing.assert_allclose(huge / np.max(np.abs(huge)), unit / np.max(np.abs(unit)),
+                               atol=1e-9)
+    # After command_timeout without desired velocities the command is zero again.
+    time.sleep(0.6)
+    assert np.all(command(probe, js) == 0.0)
+
+
+def rclpy_duration(seconds):
+    from rclpy.duration import Duration
+    return Duration(nanoseconds=int(seconds * 1e9))
+
+
+def test_arm_simulator_drops_bad_commands_and_times_out(probe, suite):
+    suite.start('arm_simulator', params={'command_timeout': 0.2})
+    probe.subscribe('joint_states', JointState, depth=1000)
+    cmd = probe.publisher('joint_velocity_commands', Float64MultiArray)
+    probe.wait_for_subscribers(cmd)
+    cmd.publish(Float64MultiArray(data=[0.1, 0.0, 0.0]))
+    time.sleep(0.1)
+    for bad, reason in (([0.1, NAN, 0.0], 'not finite'), ([0.1, 0.2], '2 entries, expected 3')):
+        cmd.publish(Float64MultiArray(data=bad))
+        assert wait_log(suite, 'arm_simulator', reason), reason
+    states = probe.wait_for_messages('joint_states', 10)
+    assert all(np.all(np.isfinite(s.position)) for s in states)
+    assert any(s.velocity[0] == 0.1 for s in states), 'the valid command was applied'
+    time.sleep(0.5)  # commands timed out: zero velocity, position held
+    probe.clear()
+    held = probe.wait_for_messages('joint_states', 5)
+    assert all(list(s.velocity) == [0.0, 0.0, 0.0] for s in held)
+    assert len({s.position[0] for s in held}) == 1
+
+
+STARTUP_ERRORS = [
+    ('task_priority_controller', ['-p', 'joint_velocity_limit:=-1.0'], 'joint_velocity_limit'),
+    ('task_priority_controller', ['-p', 'method:=jacobian_transpose'], 'method'),
+    ('task_priority_controller', ['-p', 'joint_velocity_limit:=fast'], 'joint_velocity_limit'),
+    ('task_priority_controller', ['-p', 'feedback_gains:=[1.0, 2.0]'], 'feedback_gains'),
+    ('kinematics_node', ['-p', 'link_lengths:=[1.0, 1.0]'], 'joint_names'),
+    ('kinematics_node', ['-p', 'singular_threshold:=0.5', '-p', 'warn_threshold:=0.1'],
+     'warn_threshold'),
+    ('kinematics_node', ['-p', 'joint_convention:=dh'], 'joint_convention'),
+    ('arm_simulator', ['-p', 'initial_positions:=[0.0]'], 'initial_positions'),
+    ('arm_simulator', ['-p', 'rate_hz:=0.0'], 'rate_hz'),
+]
+
+
+@pytest.mark.parametrize('name, args, parameter', STARTUP_ERRORS)
+def test_invalid_parameters_at_startup_exit_2_naming_the_parameter(tmp_path, name, args,
+                                                                   parameter):
+    log = tmp_path / 'out.log'
+    proc = start(name, ros_args=args, log_path=log)
+    try:
+        code = proc.wait(30)
+    finally:
+        stop(proc)
+    text = log.read_text()
+    assert code == 2, text
+    assert parameter in text and 'invalid configuration' in text, text
+    assert 'Traceback' not in text, text
+
+
+def test_every_node_shuts_down_cleanly_on_sigterm_and_sigint(tmp_path):
+    import signal
+    for name in ('kinematics_node', 'task_priority_controller', 'arm_simulator'):
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            log = tmp_path / f'{name}-{sig}.log'
+            proc = start(name, ros_args=['-r', f'__ns:=/sig_{name}'], log_path=log)
+            time.sleep(1.5)
+            assert proc.poll() is None, log.read_text()
+            assert stop(proc, sig) == 0, log.read_text()
+            assert 'Traceback' not in log.read_text()
+    assert executable_path('kinematics_node').is_file()
