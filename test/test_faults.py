@@ -1,0 +1,100 @@
+"""Faults: kill -9 any node of the running 3R suite, then start it again."""
+
+import math
+import signal
+import threading
+import time
+
+from geometry_msgs.msg import TwistStamped
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray, UInt8MultiArray
+
+pytestmark = pytest.mark.integration
+NODES = ('arm_simulator', 'task_priority_controller', 'kinematics_node')
+
+
+class Driver:
+    """Publishes a gentle oscillating desired velocity at 50 Hz from a thread."""
+
+    def __init__(self, probe):
+        self.vel = probe.publisher('ee_velocity_desired', TwistStamped)
+        self.rate = probe.publisher('second_link_height_rate_desired', Float64)
+        self.probe = probe
+        self.running = True
+        self.thread = threading.Thread(target=self._loop, daemon=True)
+
+    def _loop(self):
+        t0 = time.monotonic()
+        while self.running:
+            t = time.monotonic() - t0
+            msg = TwistStamped()
+            msg.header.stamp = self.probe.node.get_clock().now().to_msg()
+            msg.twist.linear.x = 0.05 * math.sin(0.5 * t)
+            msg.twist.linear.y = 0.05 * math.cos(0.5 * t)
+            self.vel.publish(msg)
+            self.rate.publish(Float64(data=0.0))
+            time.sleep(0.02)
+
+    def stop(self):
+        self.running = False
+        self.thread.join(2)
+
+
+def recent(probe, topic, seconds):
+    with probe.lock:
+        times = list(probe.receipt_times[topic])
+        msgs = list(probe.messages[topic])
+    cutoff = time.monotonic() - seconds
+    return [m for m, t in zip(msgs, times) if t >= cutoff]
+
+
+def moving_commands(msgs):
+    return [m for m in msgs if np.max(np.abs(m.data)) > 1e-6]
+
+
+@pytest.mark.parametrize('victim', NODES)
+def test_kill_9_one_node_then_restart_it(probe, suite, victim):
+    for name in NODES:
+        suite.start(name)
+    probe.subscribe('joint_states', JointState, depth=1000)
+    probe.subscribe('joint_velocity_commands', Float64MultiArray, depth=1000)
+    probe.subscribe('singularity_flags', UInt8MultiArray, depth=1000)
+    driver = Driver(probe)
+    probe.wait_for_subscribers(driver.vel)
+    probe.wait_for_messages('singularity_flags', 5)
+    driver.thread.start()
+    try:
+        assert probe.wait_for(lambda: moving_commands(recent(probe, 'joint_velocity_commands',
+                                                             0.5)), 10), 'suite never moved'
+        proc = suite.procs[victim][0]
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(5)
+        time.sleep(1.0)
+        others = [n for n in NODES if n != victim]
+        for name in others:
+            assert suite.procs[name][0].poll() is None, f'{name} died with {victim}'
+        window = 0.5
+        if victim == 'arm_simulator':
+            # Inputs missing: the controller's output goes to zero (watchdog).
+            cmds = recent(probe, 'joint_velocity_commands', window)
+            assert cmds and not moving_commands(cmds), 'controller kept commanding motion'
+        elif victim == 'task_priority_controller':
+            # The plant keeps publishing, and holds still once commands time out.
+            states = recent(probe, 'joint_states', window)
+            assert len(states) > 20
+            assert all(list(s.velocity) == [0.0, 0.0, 0.0] for s in states)
+        else:
+            # Monitoring gone, control goes on (feedback gains are zero by default).
+            assert moving_commands(recent(probe, 'joint_velocity_commands', window))
+            assert not recent(probe, 'singularity_flags', window)
+        suite.start(victim)
+        resumed = probe.wait_for(
+            lambda: moving_commands(recent(probe, 'joint_velocity_commands', 0.3))
+            and recent(probe, 'singularity_flags', 0.3)
+            and any(np.max(np.abs(s.velocity)) > 0 for s in recent(probe, 'joint_states', 0.3)),
+            timeout=15)
+        assert resumed, f'the suite did not resume after restarting {victim}'
+    finally:
+        driver.stop()
