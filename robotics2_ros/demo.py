@@ -147,6 +147,7 @@ class Demo:
                 return
             self.executor.spin_once(timeout_sec=0.05)
             self._check_alive()
+            self._progress()
         raise DemoError(f'timed out after {timeout:g} s waiting for {what}; logs in '
                         f'{self.logs}')
 
@@ -222,7 +223,8 @@ class Demo:
 
     def _run(self, scenario):
         arm = scenario.parts['arm3r']
-        per_segment = max(2.5, (self.options.duration - 5.0) / max(1, len(self.methods)))
+        # About 10 s go to starting, switching and stopping processes and drawing the plots.
+        per_segment = max(2.5, (self.options.duration - 10.0) / max(1, len(self.methods)))
         initial = list(arm.initial_positions or (0.2, 0.9, -0.6))
         self._start('record', '--all', '--output', str(self.bag), '--storage',
                     self.options.storage)

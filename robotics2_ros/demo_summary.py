@@ -61,8 +61,10 @@ def summarize(records, ns_3r: str = '/arm3r', ns_rp: str = '/rp') -> DemoSummary
     current = None
     for topic, _msgtype, t_ns, msg in records:
         if topic == '/demo/segment':
-            current = SegmentStats(method=msg.data, start_s=t_ns * 1e-9)
-            summary.segments.append(current)
+            # 'done' closes the last segment; anything after it is not a method's.
+            current = None if msg.data == 'done' else SegmentStats(msg.data, t_ns * 1e-9)
+            if current is not None:
+                summary.segments.append(current)
         elif topic == f'{ns_rp}/constraint_state':
             h, a_qdot, lam = msg.data[0], msg.data[1], msg.data[2]
             summary.rp_samples += 1

@@ -1,0 +1,426 @@
+"""``rp_simulator``: the RP arm with its end-effector on the line x = k, integrated in real time.
+
+A thin node over ``robotics2_ros.rp_dynamics`` (the model) and ``robotics2_ros.rp_integration``
+(the fixed-step integrator with drift control); every formula lives there.
+
+Timing
+    A timer on the steady (wall) clock fires at ``publish_rate_hz``.  Each tick advances the
+    simulated time by the wall time elapsed since the previous tick times ``real_time_factor``,
+    as a whole number of ``dt`` steps; the fraction of a step left over is carried to the next
+    tick.  The integration of one tick may use at most ``COMPUTE_BUDGET_FRACTION`` of the tick
+    period of wall time: steps that do not fit are dropped (not carried), so a stall (a slow
+    machine, a debugger, SIGSTOP) never makes the node spend ticks catching up.  The dropped
+    simulated time is reported on ``/diagnostics`` (``lag``, WARN while it grows) together
+    with the real-time factor achieved.  ``real_time_factor = 0`` means as fast as possible:
+    every tick integrates for the whole budget, and the node still publishes once per tick,
+    i.e. at ``publish_rate_hz`` of wall time.  The effort is sampled once per tick (by its
+    receipt time) and held over the tick's steps.
+
+Stamps
+    With ``publish_clock`` true the node publishes rosgraph_msgs/Clock on ``/clock`` with the
+    simulated time (0 at start-up, never reset, frozen while paused or faulted) and stamps
+    ``joint_states`` with it, so nodes started with ``use_sim_time:=true`` see one consistent
+    time.  With ``publish_clock`` false the stamps are the node's clock (system time) when the
+    message is built.  Either way the stamps never decrease (a backward clock step is held).
+
+Published data
+    ``joint_states``: names ``rp_joint1``, ``rp_joint2``; position ``(q1 [rad], q2 [m])``,
+    velocity ``(q1dot [rad/s], q2dot [m/s])`` and effort = the applied ``u = (tau1 [N m],
+    f2 [N])`` (zero once the command timed out).  ``constraint_state`` (labels
+    ``h,a_qdot,lambda,kinetic_energy``): ``h(q) = q2 cos q1 - k`` [m], ``A(q) qdot`` [m/s],
+    the multiplier ``lambda`` [N] of the exact constrained dynamics at the published state
+    under the published effort (without the Baumgarte terms, which only steer the numerical
+    drift), and the kinetic energy [J].
+
+Faults
+    If a step leaves the domain where the constrained dynamics is defined (the core raises
+    ``ConstraintDomainError``, near ``|q1| = pi/2`` or for a non-finite state) the node keeps
+    the last valid state, stops integrating and stops publishing ``joint_states`` and
+    ``constraint_state`` (so no NaN ever goes out), logs one ERROR and reports ERROR on
+    ``/diagnostics`` until ``~/reset``.  Services, parameters and ``/clock`` keep working.
+
+Services
+    ``~/reset`` (std_srvs/Trigger): back to the consistent state of ``initial_q1`` and
+    ``initial_q1_rate`` (their current values), zero effort until a new command arrives,
+    fault cleared; the pause state and the simulated clock are kept.
+    ``~/pause`` (std_srvs/SetBool): true pauses (the state is held and still published),
+    false resumes without catching up on the paused time.
+"""
+
+import math
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMessage
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import SetBool, Trigger
+
+from robotics2_ros.node_params import ConfigurationError, declare_parameters, ParameterSpec
+from robotics2_ros.node_runtime import main_for, ThrottledLog
+from robotics2_ros.ros_conversions import diagnostic_status, float64_array, InputError, read_array
+from robotics2_ros.rp_dynamics import ConstraintDomainError, Q1_LIMIT, RPArm, RPArmParams
+from robotics2_ros.rp_integration import (
+    consistent_initial_state, DEFAULT_BAUMGARTE_ALPHA, DEFAULT_BAUMGARTE_BETA, INTEGRATORS,
+    RPIntegrator, Stabilization, STABILIZATION_MODES)
+
+QOS_DEPTH = 10
+JOINT_NAMES = ('rp_joint1', 'rp_joint2')
+CONSTRAINT_LABELS = ('h', 'a_qdot', 'lambda', 'kinetic_energy')
+
+#: Share of a tick period [1] that the integration of one tick may take.
+COMPUTE_BUDGET_FRACTION = 0.5
+
+#: Steps integrated between two looks at the wall clock.
+CHUNK_STEPS = 50
+
+#: Rate of the periodic /diagnostics report [Hz] (faults are reported at once as well).
+DIAGNOSTICS_RATE_HZ = 1.0
+
+PARAMETERS = [
+    ParameterSpec('link1_inertia', 0.5,
+                  'I1, link-1 inertia about the z axis through its centre of mass',
+                  unit='kg m^2', low=0.0, read_only=True),
+    ParameterSpec('link2_inertia', 0.2,
+                  'I2, link-2 inertia about the z axis through its centre of mass',
+                  unit='kg m^2', low=0.0, read_only=True),
+    ParameterSpec('link2_mass', 2.0, 'm2, mass of link 2', unit='kg', low=0.0, low_open=True,
+                  read_only=True),
+    ParameterSpec('link2_com_offset', 0.3,
+                  'd, distance of the link-2 centre of mass behind the end-effector',
+                  unit='m', read_only=True),
+    ParameterSpec('line_x', 1.0, 'k, abscissa of the constraint line x = k (base frame)',
+                  unit='m', low=0.0, low_open=True, read_only=True),
+    ParameterSpec('link1_mass', 0.0, 'm1, mass of link 1 (matters with gravity or d_c1 != 0)',
+                  unit='kg', low=0.0, read_only=True),
+    ParameterSpec('link1_com_distance', 0.0,
+                  'd_c1, signed distance of the link-1 centre of mass from the joint-1 axis',
+                  unit='m', read_only=True),
+    ParameterSpec('gravity', [0.0, 0.0],
+                  '(gx, gy), gravity in the base frame; (0, 0) is the horizontal plane',
+                  unit='m/s^2', length=2, item_type=float, read_only=True),
+    ParameterSpec('dt', 0.001, 'integration step', unit='s', low=0.0, low_open=True,
+                  high=0.1, read_only=True),
+    ParameterSpec('integrator', 'rk4', 'fixed-step integration scheme', choices=INTEGRATORS,
+                  read_only=True),
+    ParameterSpec('stabilization', 'projection', 'constraint-drift control',
+                  choices=STABILIZATION_MODES, read_only=True),
+    ParameterSpec('baumgarte_alpha', DEFAULT_BAUMGARTE_ALPHA,
+                  'Baumgarte damping alpha (stabilization baumgarte only)', unit='1/s',
+                  low=0.0, low_open=True, read_only=True),
+    ParameterSpec('baumgarte_beta', DEFAULT_BAUMGARTE_BETA,
+                  'Baumgarte stiffness beta (stabilization baumgarte only)', unit='1/s',
+                  low=0.0, low_open=True, read_only=True),
+    ParameterSpec('initial_q1', 0.0,
+                  'start (and ~/reset) angle of joint 1; q2 = k / cos q1 follows from h = 0',
+                  unit='rad', low=-Q1_LIMIT, high=Q1_LIMIT),
+    ParameterSpec('initial_q1_rate', 0.0,
+                  'start (and ~/reset) rate of joint 1; q2dot follows from A qdot = 0',
+                  unit='rad/s'),
+    ParameterSpec('publish_rate_hz', 100.0,
+                  'rate of the integration ticks and of joint_states/constraint_state (wall)',
+                  unit='Hz', low=1.0, high=1000.0),
+    ParameterSpec('real_time_factor', 1.0,
+                  'simulated seconds per wall second; 0 = as fast as possible', low=0.0,
+                  high=100.0),
+    ParameterSpec('command_timeout', 0.1,
+                  'an effort command older than this (by receipt time) counts as zero',
+                  unit='s', low=0.0, low_open=True, high=10.0),
+    ParameterSpec('publish_clock', False,
+                  'publish the simulated time on /clock and stamp joint_states with it',
+                  read_only=True),
+]
+
+
+def build_model(values: dict) -> RPArm:
+    """Return the core's ``RPArm`` for the parameter values (ValueError naming a bad one)."""
+    return RPArm(RPArmParams(
+        link1_inertia=values['link1_inertia'], link2_inertia=values['link2_inertia'],
+        link2_mass=values['link2_mass'], link2_com_offset=values['link2_com_offset'],
+        line_x=values['line_x'], link1_mass=values['link1_mass'],
+        link1_com_distance=values['link1_com_distance'], gravity=tuple(values['gravity'])))
+
+
+def build_integrator(arm: RPArm, values: dict) -> RPIntegrator:
+    """Return the core's ``RPIntegrator`` of ``arm`` for the parameter values (ValueError)."""
+    stabilization = Stabilization(values['stabilization'], values['baumgarte_alpha'],
+                                  values['baumgarte_beta'])
+    return RPIntegrator(arm, values['dt'], values['integrator'], stabilization)
+
+
+def initial_state(arm: RPArm, values: dict) -> tuple:
+    """Return the consistent start state ``(q1, q2, q1dot, q2dot)`` for the parameter values."""
+    return consistent_initial_state(arm, values['initial_q1'], values['initial_q1_rate'])
+
+
+def check_configuration(values: dict):
+    """Return why the core refuses the parameter values taken together, or None."""
+    try:
+        arm = build_model(values)
+    except ValueError as err:
+        return f'model parameters refused: {err}'
+    try:
+        build_integrator(arm, values)
+    except ValueError as err:
+        return f'dt, integrator, stabilization, baumgarte_alpha, baumgarte_beta refused: {err}'
+    try:
+        initial_state(arm, values)
+    except ValueError as err:  # ConstraintDomainError is a ValueError too
+        return f'initial_q1, initial_q1_rate refused: {err}'
+    return None
+
+
+class RPSimulator(Node):
+    """Real-time plant of the constrained RP arm: effort in, joint_states out."""
+
+    def __init__(self):
+        super().__init__('rp_simulator')
+        self.params = declare_parameters(self, PARAMETERS)
+        # The core's joint checks involve read-only parameters and initial_q1(_rate), whose
+        # ranges keep them valid at run time: one start-up check here, naming the parameters.
+        reason = check_configuration(self.params)
+        if reason:
+            raise ConfigurationError(reason)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
+        p = self.params
+        self.arm = build_model(p)
+        self.integrator = build_integrator(self.arm, p)
+        self.dt = self.integrator.dt
+        self.log = ThrottledLog(self.get_logger())
+        self.diag_name = f'{self.get_fully_qualified_name()}: constrained dynamics'
+
+        self.state = initial_state(self.arm, p)
+        self.command = (0.0, 0.0)
+        self.command_time = -math.inf
+        self.applied = (0.0, 0.0)
+        self.paused = False
+        self.fault = None
+        self.steps = 0              # integer step count: simulated time = steps * dt
+        self.carry = 0.0            # simulated time owed, less than one step [s]
+        self.dropped_steps = 0      # steps given up because a tick ran out of budget
+        self.last_stamp_ns = 0
+        self.last_values = None     # h, a_qdot, lambda, kinetic_energy last published
+        self.last_tick = time.monotonic()
+        self.diag_wall = self.last_tick
+        self.diag_steps = 0
+        self.diag_dropped = 0
+
+        self.pub_joints = self.create_publisher(JointState, 'joint_states', QOS_DEPTH)
+        self.pub_constraint = self.create_publisher(
+            Float64MultiArray, 'constraint_state', QOS_DEPTH)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', QOS_DEPTH)
+        self.pub_clock = None
+        if p['publish_clock']:
+            self.pub_clock = self.create_publisher(ClockMessage, '/clock', QOS_DEPTH)
+        self.create_subscription(Float64MultiArray, 'effort_commands', self._on_command,
+                                 QOS_DEPTH)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_service(SetBool, '~/pause', self._on_pause)
+        # Wall-clock timers: with use_sim_time the node's own clock would wait for the /clock
+        # this node publishes.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.timer = self.create_timer(1.0 / p['publish_rate_hz'], self._on_tick, clock=steady)
+        self.diag_timer = self.create_timer(1.0 / DIAGNOSTICS_RATE_HZ,
+                                            self._publish_diagnostics, clock=steady)
+        self.get_logger().info(
+            f'rp simulator ready: k = {p["line_x"]:g} m, {p["integrator"]} with '
+            f'{p["stabilization"]}, dt = {self.dt:g} s, real-time factor '
+            f'{p["real_time_factor"]:g}, publishing at {p["publish_rate_hz"]:g} Hz from '
+            f'q = ({self.state[0]:g} rad, {self.state[1]:g} m)')
+
+    # ------------------------------------------------------------- callbacks
+    def _on_parameters_set(self, params):
+        for param in params:
+            value = param.value
+            self.params[param.name] = value.tolist() if hasattr(value, 'tolist') else value
+            if param.name == 'publish_rate_hz':
+                self.timer.timer_period_ns = int(1e9 / param.value)
+
+    def _on_command(self, msg):
+        try:
+            tau1, f2 = read_array(msg, 2, 'effort_commands [tau1, f2]')
+        except InputError as err:
+            kind = 'length' if len(msg.data) != 2 else 'value'
+            self.log.warn(message=f'effort command dropped: {err}', key=f'effort_{kind}')
+            return
+        self.command = (float(tau1), float(f2))
+        self.command_time = time.monotonic()
+
+    def _on_tick(self):
+        now = time.monotonic()
+        elapsed = now - self.last_tick
+        self.last_tick = now
+        fresh = now - self.command_time <= self.params['command_timeout']
+        self.applied = self.command if fresh else (0.0, 0.0)
+        if not self.paused and self.fault is None:
+            budget = COMPUTE_BUDGET_FRACTION * 1e-9 * self.timer.timer_period_ns
+            self._advance(elapsed, now + budget)
+        if self.pub_clock is not None:
+            self.pub_clock.publish(ClockMessage(clock=Time(nanoseconds=self._sim_ns()).to_msg()))
+        if self.fault is None:
+            self._publish_state()
+
+    def _on_reset(self, _request, response):
+        try:
+            state = initial_state(self.arm, self.params)
+        except ValueError as err:
+            response.success = False
+            response.message = f'reset refused: {err}'
+            return response
+        had_fault = self.fault is not None
+        self.state = state
+        self.fault = None
+        self.command = (0.0, 0.0)
+        self.command_time = -math.inf
+        self.carry = 0.0
+        self.last_tick = time.monotonic()
+        response.success = True
+        response.message = (f'reset to q = ({state[0]:g} rad, {state[1]:g} m), '
+                            f'qdot = ({state[2]:g} rad/s, {state[3]:g} m/s)'
+                            + (', domain error cleared' if had_fault else ''))
+        self.get_logger().info(response.message)
+        if had_fault:
+            self._publish_diagnostics()
+        return response
+
+    def _on_pause(self, request, response):
+        was_paused = self.paused
+        self.paused = bool(request.data)
+        if was_paused and not self.paused:
+            self.last_tick = time.monotonic()  # no catch-up on the paused time
+            self.carry = 0.0
+        verb = 'paused' if self.paused else 'running'
+        response.success = True
+        response.message = (('already ' if was_paused == self.paused else '') + verb
+                            + f' at simulated time {self._sim_ns() * 1e-9:.6f} s')
+        self.get_logger().info(response.message)
+        return response
+
+    # ------------------------------------------------------------ simulation
+    def _advance(self, elapsed, deadline):
+        """Integrate the steps owed for ``elapsed`` wall seconds, until ``deadline`` at most."""
+        rtf = self.params['real_time_factor']
+        owed = None
+        if rtf > 0.0:
+            sim_time = self.carry + elapsed * rtf
+            owed = int(math.floor(sim_time / self.dt + 1e-9))
+            self.carry = max(sim_time - owed * self.dt, 0.0)
+        done = 0
+        while owed is None or done < owed:
+            chunk = CHUNK_STEPS if owed is None else min(CHUNK_STEPS, owed - done)
+            start = self.state
+            try:
+                self.state = self.integrator.run(start, self.applied, chunk)
+            except ConstraintDomainError:
+                done += self._replay(start, chunk)
+                break
+            done += chunk
+            if time.monotonic() >= deadline:
+                break
+        self.steps += done
+        if owed is not None and self.fault is None and done < owed:
+            self.dropped_steps += owed - done
+
+    def _replay(self, start, count):
+        """Redo a failed chunk step by step: keep the last valid state, enter the fault."""
+        self.state = start
+        for done in range(count):
+            try:
+                self.state = self.integrator.step(self.state, self.applied)
+            except ConstraintDomainError as err:
+                self._enter_fault(str(err))
+                return done
+        return count
+
+    def _enter_fault(self, reason):
+        self.fault = reason
+        self.get_logger().error(
+            f'integration stopped at simulated time {self._sim_ns() * 1e-9:.6f} s with u = '
+            f'{list(self.applied)}: {reason}; call ~/reset to recover')
+        self._publish_diagnostics()
+
+    def _sim_ns(self):
+        return int(round(self.steps * self.dt * 1e9))
+
+    def _stamp(self):
+        if self.pub_clock is not None:
+            ns = self._sim_ns()
+        else:
+            ns = self.get_clock().now().nanoseconds
+        ns = max(ns, self.last_stamp_ns)
+        self.last_stamp_ns = ns
+        return Time(nanoseconds=ns).to_msg()
+
+    def _constraint_values(self):
+        """Return ``[h, A qdot, lambda, T]`` at the current state under the applied effort."""
+        q1, q2, dq1, dq2 = self.state
+        q, qdot = (q1, q2), (dq1, dq2)
+        a_qdot = float(self.arm.constraint_jacobian(q)[0] @ qdot)
+        lam = self.arm.acceleration(q1, q2, dq1, dq2, *self.applied)[2]
+        return [self.arm.constraint(q), a_qdot, float(lam), self.arm.kinetic_energy(q, qdot)]
+
+    def _publish_state(self):
+        try:
+            values = self._constraint_values()
+        except (ArithmeticError, ValueError) as err:
+            self._enter_fault(f'the constraint state is not computable: {err}')
+            return
+        if not all(math.isfinite(v) for v in list(self.state) + values):
+            self._enter_fault(f'non-finite state {list(self.state)} or constraint state '
+                              f'{values}')
+            return
+        self.last_values = values
+        msg = JointState()
+        msg.header.stamp = self._stamp()
+        msg.name = list(JOINT_NAMES)
+        msg.position = [float(self.state[0]), float(self.state[1])]
+        msg.velocity = [float(self.state[2]), float(self.state[3])]
+        msg.effort = [float(v) for v in self.applied]
+        self.pub_joints.publish(msg)
+        self.pub_constraint.publish(float64_array(values, CONSTRAINT_LABELS))
+
+    # ----------------------------------------------------------- diagnostics
+    def _publish_diagnostics(self):
+        now = time.monotonic()
+        window = now - self.diag_wall
+        achieved = (self.steps - self.diag_steps) * self.dt / window if window > 0 else 0.0
+        dropped = self.dropped_steps - self.diag_dropped
+        self.diag_wall, self.diag_steps, self.diag_dropped = now, self.steps, self.dropped_steps
+        rtf = self.params['real_time_factor']
+        if self.fault is not None:
+            level = DiagnosticStatus.ERROR
+            text = f'state left the valid domain, integration stopped (~/reset): {self.fault}'
+        elif dropped:
+            level = DiagnosticStatus.WARN
+            text = (f'behind real time: {dropped * self.dt:g} s of simulated time dropped in '
+                    f'the last {window:.3g} s')
+        else:
+            level = DiagnosticStatus.OK
+            text = 'paused' if self.paused else 'running'
+        values = dict(zip(CONSTRAINT_LABELS, self.last_values or ()))
+        values.update({
+            'simulated_time': self._sim_ns() * 1e-9,
+            'real_time_factor': float(rtf),
+            'real_time_factor_achieved': float(achieved),
+            'lag': self.dropped_steps * self.dt,
+            'paused': self.paused,
+            'integrator': self.integrator.integrator,
+            'stabilization': self.integrator.stabilization.mode,
+        })
+        status = diagnostic_status(self.diag_name, 'rp_arm', level, text, values)
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(array)
+
+    def on_shutdown(self):
+        """Nothing to stop: the plant just stops publishing."""
+
+
+main = main_for(RPSimulator, 'rp_simulator')
+
+
+if __name__ == '__main__':
+    main()
