@@ -29,7 +29,7 @@ from std_srvs.srv import Trigger
 from robotics2_ros.demo_summary import summarize
 from robotics2_ros.processes import ManagedProcess, share_file
 from robotics2_ros.profiles import load_scenario, ScenarioError
-from robotics2_ros.scenario import resolve_scenario_path
+from robotics2_ros.scenario import ProfilePublisher, resolve_scenario_path
 
 NS_3R = '/arm3r'
 NS_RP = '/rp'
@@ -79,10 +79,14 @@ def parse_args(argv):
 
 
 class DemoNode(Node):
-    """In-process helper: parameters, resets, segment markers and the progress line."""
+    """In-process helper: parameters, resets, segment markers, the 3R player, progress."""
 
-    def __init__(self):
+    def __init__(self, arm_part, rate_hz):
         super().__init__('demo')
+        # The 3R part is played from here with the scenario executable's own player, its
+        # publishers created once: a new process per segment would race DDS discovery.
+        self.player = ProfilePublisher(self, {'arm3r': arm_part}, 1.0 / rate_hz)
+        self.create_timer(1.0 / rate_hz, self.player.tick)
         self.segment_pub = self.create_publisher(String, '/demo/segment', 10)
         self.flags = None
         self.margins = None
@@ -203,7 +207,7 @@ class Demo:
         print(f'[demo] scenario {scenario.name!r}: {scenario.description}')
         print(f'[demo] output in {self.output} (process logs in {self.logs})')
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-        self.node = DemoNode()
+        self.node = DemoNode(scenario.parts['arm3r'], scenario.rate_hz)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         code = 0
@@ -223,8 +227,8 @@ class Demo:
 
     def _run(self, scenario):
         arm = scenario.parts['arm3r']
-        # About 10 s go to starting, switching and stopping processes and drawing the plots.
-        per_segment = max(2.5, (self.options.duration - 10.0) / max(1, len(self.methods)))
+        # About 13 s go to starting and stopping processes, resets and drawing the plots.
+        per_segment = max(2.5, (self.options.duration - 13.0) / max(1, len(self.methods)))
         initial = list(arm.initial_positions or (0.2, 0.9, -0.6))
         self._start('record', '--all', '--output', str(self.bag), '--storage',
                     self.options.storage)
@@ -240,18 +244,14 @@ class Demo:
                    'arm_simulator/reset')
         wanted = [t for t in EXPECTED_TOPICS if 'rp' in scenario.parts or NS_RP not in t]
         wanted = [t for t in wanted if arm.references or 'reference' not in t]
-        # Topics that only the scenario player publishes appear when it starts: the recorder
-        # discovers them then; the rest must be subscribed before anything happens.
-        early = [t for t in wanted if t not in (
-            f'{NS_3R}/ee_velocity_desired', f'{NS_3R}/second_link_height_rate_desired',
-            f'{NS_3R}/ee_position_reference', f'{NS_3R}/second_link_height_reference',
-            f'{NS_RP}/effort_commands')]
-        self._wait(lambda: all(self._recorder_has(t) for t in early), 30.0,
-                   'the recorder to subscribe to ' + ', '.join(early))
-        total = per_segment * len(self.methods) + 1.0 * len(self.methods) + 1.0
         if 'rp' in scenario.parts:
+            # Plays until the demo stops it (its last segment is held), zeros on Ctrl-C.
             self._start('scenario', self.options.scenario, '--part', 'rp', '--duration',
-                        f'{total:.3f}', tag='scenario_rp')
+                        '86400', tag='scenario_rp')
+        self._wait(lambda: all(self._recorder_has(t) for t in wanted), 30.0,
+                   'the recorder to subscribe to every topic of the suite')
+        self._wait(self.node.player.ready, 30.0, 'the 3R nodes to subscribe to the player')
+        self._spin_for(0.5)  # both sides of every new match settled
         for method in self.methods:
             self.segment = method
             self._set_parameters(f'{NS_3R}/task_priority_controller', {'method': method})
@@ -263,14 +263,10 @@ class Demo:
             self._spin_for(0.3)
             self.node.segment_pub.publish(String(data=method))
             print(f'[demo] segment {method}: {per_segment:.1f} s')
-            player = self._start('scenario', self.options.scenario, '--part', 'arm3r',
-                                 '--duration', f'{per_segment:.3f}', tag=f'scenario_{method}')
-            self._wait(lambda p=player: not p.running(), per_segment + 30.0,
-                       f'the {method} scenario to finish')
-            if player.proc.returncode != 0:
-                raise DemoError(f'scenario for {method} exited {player.proc.returncode}: '
-                                f'{player.log_text()[-1500:]}')
-            self._spin_for(0.5)
+            self.node.player.start(per_segment)
+            self._wait(lambda: not self.node.player.playing, per_segment + 10.0,
+                       f'the {method} segment to finish')
+            self._spin_for(0.4)
             self._progress(force=True)
         self.segment = 'done'
         self.node.segment_pub.publish(String(data='done'))
@@ -279,6 +275,8 @@ class Demo:
     def _shutdown(self, code):
         print('[demo] stopping the suite')
         # Players and the suite first, the recorder last so that it sees everything.
+        if self.node is not None:
+            self.node.player.publish_zeros()
         for proc in sorted(self.procs, key=lambda p: p.name == 'record'):
             exit_code = proc.stop()
             if exit_code not in (0, None) and code == 0:

@@ -296,7 +296,11 @@ def plot_rp_arm(joints, constraint, t0_ns, output_dir, joint_names=JOINTS_RP):
         ax = axes.pop(0)
         k = column.get('h', 0)
         h = data[:, k] if k < data.shape[1] else np.full(len(t), np.nan)
-        ax.semilogy(t, np.maximum(np.abs(h), LOG_FLOOR), color='tab:red', label='|h(q)|')
+        floored = np.maximum(np.abs(h), LOG_FLOOR)
+        ax.semilogy(t, floored, color='tab:red', label='|h(q)|')
+        # Show at least six decades up to 1e-10, so rounding-level noise reads as what it is.
+        top = max(1e-10, float(np.nanmax(floored)) * 10.0) if len(t) else 1e-10
+        ax.set_ylim(LOG_FLOOR / 10.0, top)
         ax.set_ylabel('|h| [m]')
         ax.set_title('RP arm: constraint violation |h(q)| = |q2 cos q1 - k|')
         ax.legend(loc='upper right')

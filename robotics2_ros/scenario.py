@@ -64,87 +64,81 @@ def parse_args(argv):
     return parser.parse_args(argv)
 
 
-class ScenarioPlayer(Node):
-    """Plays one scenario file once, then sets ``finished``."""
+class ProfilePublisher:
+    """The publishers of a scenario's parts on ``node``, and the playing of a profile.
 
-    def __init__(self, options):
-        super().__init__('scenario')
-        try:
-            self.scenario = load_scenario(resolve_scenario_path(options.scenario))
-        except ScenarioError as err:
-            raise ConfigurationError(str(err)) from err
-        wanted = ('arm3r', 'rp') if options.part == 'all' else (options.part,)
-        self.parts = {k: v for k, v in self.scenario.parts.items() if k in wanted}
-        if not self.parts:
-            raise ConfigurationError(
-                f'{self.scenario.path} has no part {options.part!r} (it has '
-                f'{", ".join(self.scenario.parts)})')
-        self.duration = options.duration or max(p.duration for p in self.parts.values())
-        if self.duration <= 0.0:
-            raise ConfigurationError(f'--duration = {self.duration} must be > 0')
-        rate = options.rate or self.scenario.rate_hz
-        self.period = 1.0 / rate
-        self.wait_deadline = time.monotonic() + options.wait
-        self.finished = False
-        self.exit_code = 0
+    Publishers are created once, so repeated plays (the demo's segments) never race DDS
+    discovery.  ``start(duration)`` begins a play (position references restart from the
+    arm's latest reported position), ``tick()`` publishes one sample and returns False once
+    the play is over (after sending zeros).
+    """
+
+    def __init__(self, node: Node, parts: dict, period: float):
+        self.node = node
+        self.parts = parts
+        self.period = period
+        self.pubs = {}
         self.t0 = None
+        self.duration = 0.0
+        self.latest_p = None
+        self.latest_y = None
         self.ref_p = None
         self.ref_y = None
-        self.pubs = {}
-        arm = self.parts.get('arm3r')
+        arm = parts.get('arm3r')
         if arm is not None:
-            self.pubs['v'] = self.create_publisher(
+            self.pubs['v'] = node.create_publisher(
                 TwistStamped, 'arm3r/ee_velocity_desired', QOS_DEPTH)
-            self.pubs['ydot'] = self.create_publisher(
+            self.pubs['ydot'] = node.create_publisher(
                 Float64, 'arm3r/second_link_height_rate_desired', QOS_DEPTH)
             if arm.references:
-                self.pubs['p_ref'] = self.create_publisher(
+                self.pubs['p_ref'] = node.create_publisher(
                     PointStamped, 'arm3r/ee_position_reference', QOS_DEPTH)
-                self.pubs['y_ref'] = self.create_publisher(
+                self.pubs['y_ref'] = node.create_publisher(
                     Float64, 'arm3r/second_link_height_reference', QOS_DEPTH)
-                self.create_subscription(PointStamped, 'arm3r/ee_position', self._on_ee,
+                node.create_subscription(PointStamped, 'arm3r/ee_position', self._on_ee,
                                          QOS_DEPTH)
-                self.create_subscription(Float64, 'arm3r/second_link_height', self._on_height,
+                node.create_subscription(Float64, 'arm3r/second_link_height', self._on_height,
                                          QOS_DEPTH)
-        if 'rp' in self.parts:
-            self.pubs['effort'] = self.create_publisher(
+        if 'rp' in parts:
+            self.pubs['effort'] = node.create_publisher(
                 Float64MultiArray, 'rp/effort_commands', QOS_DEPTH)
-        self.timer = self.create_timer(self.period, self._on_tick)
-        self.get_logger().info(
-            f'scenario {self.scenario.name!r} ({", ".join(self.parts)}): '
-            f'{self.duration:g} s at {rate:g} Hz')
 
     def _on_ee(self, msg):
-        if self.ref_p is None:
-            self.ref_p = [msg.point.x, msg.point.y]
+        self.latest_p = [msg.point.x, msg.point.y]
 
     def _on_height(self, msg):
-        if self.ref_y is None:
-            self.ref_y = msg.data
+        self.latest_y = msg.data
 
-    def _ready(self):
+    @property
+    def playing(self) -> bool:
+        """True between ``start`` and the end of the play."""
+        return self.t0 is not None
+
+    def ready(self) -> bool:
+        """Tell whether every command topic has a subscriber and references can start."""
         connected = all(p.get_subscription_count() > 0 for k, p in self.pubs.items()
                         if k in ('v', 'ydot', 'effort'))
-        refs = 'p_ref' not in self.pubs or (self.ref_p is not None and self.ref_y is not None)
+        refs = 'p_ref' not in self.pubs or (self.latest_p is not None
+                                             and self.latest_y is not None)
         return connected and refs
 
-    def _on_tick(self):
-        now = time.monotonic()
+    def start(self, duration: float) -> None:
+        """Begin playing for ``duration`` seconds from now."""
+        self.duration = duration
+        self.ref_p = list(self.latest_p) if self.latest_p is not None else None
+        self.ref_y = self.latest_y
+        self.t0 = time.monotonic()
+
+    def tick(self) -> bool:
+        """Publish the sample for now; return False (after sending zeros) when done."""
         if self.t0 is None:
-            if not self._ready():
-                if now < self.wait_deadline:
-                    return
-                self.get_logger().warning('starting without every subscriber connected')
-            self.t0 = now
-            self.get_logger().info('playing')
-        t = now - self.t0
+            return False
+        t = time.monotonic() - self.t0
         if t >= self.duration:
-            self._publish_zeros()
-            self.get_logger().info(f'scenario done after {t:.2f} s')
-            self.finished = True
-            self.timer.cancel()
-            return
-        stamp = self.get_clock().now().to_msg()
+            self.publish_zeros()
+            self.t0 = None
+            return False
+        stamp = self.node.get_clock().now().to_msg()
         arm = self.parts.get('arm3r')
         if arm is not None:
             sample = arm.sample(t)
@@ -155,10 +149,10 @@ class ScenarioPlayer(Node):
             twist.twist.linear.x, twist.twist.linear.y = float(v[0]), float(v[1])
             self.pubs['v'].publish(twist)
             self.pubs['ydot'].publish(Float64(data=float(ydot)))
-            if 'p_ref' in self.pubs and self.ref_p is not None:
+            if 'p_ref' in self.pubs and self.ref_p is not None and self.ref_y is not None:
                 self.ref_p = [self.ref_p[0] + v[0] * self.period,
                               self.ref_p[1] + v[1] * self.period]
-                self.ref_y = (self.ref_y or 0.0) + ydot * self.period
+                self.ref_y += ydot * self.period
                 ref = PointStamped()
                 ref.header.stamp = stamp
                 ref.point.x, ref.point.y = float(self.ref_p[0]), float(self.ref_p[1])
@@ -166,21 +160,84 @@ class ScenarioPlayer(Node):
                 self.pubs['y_ref'].publish(Float64(data=float(self.ref_y)))
         if 'rp' in self.parts:
             self.pubs['effort'].publish(float64_array(self.parts['rp'].sample(t)['effort']))
+        return True
 
-    def _publish_zeros(self):
+    def publish_zeros(self) -> None:
+        """Zero desired velocities and efforts (leave the arms at rest)."""
         if 'v' in self.pubs:
             twist = TwistStamped()
-            twist.header.stamp = self.get_clock().now().to_msg()
+            twist.header.stamp = self.node.get_clock().now().to_msg()
             self.pubs['v'].publish(twist)
             self.pubs['ydot'].publish(Float64(data=0.0))
         if 'effort' in self.pubs:
             self.pubs['effort'].publish(float64_array([0.0, 0.0]))
 
+    def flush(self, timeout: float = 0.3) -> None:
+        """Give the last messages a moment to be acknowledged by the subscribers."""
+        for pub in self.pubs.values():
+            pub.wait_for_all_acked(timeout=Duration(seconds=timeout))
+
+
+class ScenarioPlayer(Node):
+    """Plays one scenario file once, then sets ``finished``."""
+
+    #: Extra time after the subscribers appear: the publisher side can see a match before the
+    #: subscriber side has matched the new writer, and messages sent in between are lost.
+    SETTLE = 0.5
+
+    def __init__(self, options):
+        super().__init__('scenario')
+        try:
+            self.scenario = load_scenario(resolve_scenario_path(options.scenario))
+        except ScenarioError as err:
+            raise ConfigurationError(str(err)) from err
+        wanted = ('arm3r', 'rp') if options.part == 'all' else (options.part,)
+        parts = {k: v for k, v in self.scenario.parts.items() if k in wanted}
+        if not parts:
+            raise ConfigurationError(
+                f'{self.scenario.path} has no part {options.part!r} (it has '
+                f'{", ".join(self.scenario.parts)})')
+        self.duration = options.duration or max(p.duration for p in parts.values())
+        if self.duration <= 0.0:
+            raise ConfigurationError(f'--duration = {self.duration} must be > 0')
+        rate = options.rate or self.scenario.rate_hz
+        if not rate > 0.0:
+            raise ConfigurationError(f'--rate = {rate} must be > 0')
+        self.player = ProfilePublisher(self, parts, 1.0 / rate)
+        self.wait_deadline = time.monotonic() + options.wait
+        self.ready_since = None
+        self.t_start = None
+        self.started = False
+        self.finished = False
+        self.exit_code = 0
+        self.timer = self.create_timer(1.0 / rate, self._on_tick)
+        self.get_logger().info(
+            f'scenario {self.scenario.name!r} ({", ".join(parts)}): '
+            f'{self.duration:g} s at {rate:g} Hz')
+
+    def _on_tick(self):
+        now = time.monotonic()
+        if not self.started:
+            if self.player.ready():
+                self.ready_since = self.ready_since or now
+            if self.ready_since is None or now - self.ready_since < self.SETTLE:
+                if now < self.wait_deadline:
+                    return
+                if self.ready_since is None:
+                    self.get_logger().warning('starting without every subscriber connected')
+            self.started = True
+            self.t_start = now
+            self.player.start(self.duration)
+            self.get_logger().info('playing')
+        if not self.player.tick():
+            self.get_logger().info(f'scenario done after {now - self.t_start:.2f} s')
+            self.finished = True
+            self.timer.cancel()
+
     def on_shutdown(self):
         """Leave the arms with zero commands, whatever stopped the player."""
-        self._publish_zeros()
-        for pub in self.pubs.values():
-            pub.wait_for_all_acked(timeout=Duration(seconds=0.3))
+        self.player.publish_zeros()
+        self.player.flush()
 
 
 def main(args=None):
