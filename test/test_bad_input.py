@@ -210,12 +210,31 @@ def test_invalid_parameters_at_startup_exit_2_naming_the_parameter(tmp_path, nam
 
 def test_every_node_shuts_down_cleanly_on_sigterm_and_sigint(tmp_path):
     import signal
-    for name in ('kinematics_node', 'task_priority_controller', 'arm_simulator'):
+    for name, args in (('kinematics_node', ()), ('task_priority_controller', ()),
+                       ('arm_simulator', ()), ('rp_simulator', ()),
+                       ('scenario', ('soak', '--wait', '60'))):
         for sig in (signal.SIGINT, signal.SIGTERM):
             log = tmp_path / f'{name}-{sig}.log'
-            proc = start(name, ros_args=['-r', f'__ns:=/sig_{name}'], log_path=log)
+            proc = start(name, *args, ros_args=['-r', f'__ns:=/sig_{name}'], log_path=log)
             time.sleep(1.5)
             assert proc.poll() is None, log.read_text()
             assert stop(proc, sig) == 0, log.read_text()
             assert 'Traceback' not in log.read_text()
     assert executable_path('kinematics_node').is_file()
+
+
+def test_kinematics_and_arm_simulator_refuse_bad_parameters_at_run_time(probe, suite):
+    suite.start('kinematics_node')
+    suite.start('arm_simulator')
+    kin = f'{probe.namespace}/kinematics'
+    (r,) = probe.set_parameters(kin, {'warn_threshold': 1e-4})  # below singular_threshold
+    assert not r.successful and 'warn_threshold' in r.reason
+    (r,) = probe.set_parameters(kin, {'diagnostics_rate_hz': -1.0})
+    assert not r.successful and 'diagnostics_rate_hz' in r.reason
+    assert probe.get_parameters(kin, ['warn_threshold']) == {'warn_threshold': 0.05}
+    sim = f'{probe.namespace}/arm_simulator'
+    (r,) = probe.set_parameters(sim, {'initial_positions': [0.0, 0.0]})
+    assert not r.successful and 'initial_positions' in r.reason
+    (r,) = probe.set_parameters(sim, {'command_timeout': float('nan')})
+    assert not r.successful and 'command_timeout' in r.reason
+    assert probe.get_parameters(sim, ['command_timeout']) == {'command_timeout': 0.1}

@@ -12,7 +12,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, UInt8MultiArray
 
 pytestmark = pytest.mark.integration
-NODES = ('arm_simulator', 'task_priority_controller', 'kinematics_node')
+NODES = ('arm_simulator', 'task_priority_controller', 'kinematics_node', 'rp_simulator')
+RP_NS_SUFFIX = '/rp'
 
 
 class Driver:
@@ -57,13 +58,16 @@ def moving_commands(msgs):
 @pytest.mark.parametrize('victim', NODES)
 def test_kill_9_one_node_then_restart_it(probe, suite, victim):
     for name in NODES:
-        suite.start(name)
+        suite.start(name, namespace=probe.namespace + RP_NS_SUFFIX if name == 'rp_simulator'
+                    else None)
     probe.subscribe('joint_states', JointState, depth=1000)
+    probe.subscribe('rp/joint_states', JointState, depth=1000)
     probe.subscribe('joint_velocity_commands', Float64MultiArray, depth=1000)
     probe.subscribe('singularity_flags', UInt8MultiArray, depth=1000)
     driver = Driver(probe)
     probe.wait_for_subscribers(driver.vel)
     probe.wait_for_messages('singularity_flags', 5)
+    probe.wait_for_messages('rp/joint_states', 5)
     driver.thread.start()
     try:
         assert probe.wait_for(lambda: moving_commands(recent(probe, 'joint_velocity_commands',
@@ -75,6 +79,8 @@ def test_kill_9_one_node_then_restart_it(probe, suite, victim):
         others = [n for n in NODES if n != victim]
         for name in others:
             assert suite.procs[name][0].poll() is None, f'{name} died with {victim}'
+        assert recent(probe, 'rp/joint_states', 0.5) or victim == 'rp_simulator', \
+            'the RP simulator stopped with another node'
         window = 0.5
         if victim == 'arm_simulator':
             # Inputs missing: the controller's output goes to zero (watchdog).
@@ -85,14 +91,20 @@ def test_kill_9_one_node_then_restart_it(probe, suite, victim):
             states = recent(probe, 'joint_states', window)
             assert len(states) > 20
             assert all(list(s.velocity) == [0.0, 0.0, 0.0] for s in states)
-        else:
+        elif victim == 'kinematics_node':
             # Monitoring gone, control goes on (feedback gains are zero by default).
             assert moving_commands(recent(probe, 'joint_velocity_commands', window))
             assert not recent(probe, 'singularity_flags', window)
-        suite.start(victim)
+        else:
+            # The RP arm is gone; the 3R loop does not notice.
+            assert not recent(probe, 'rp/joint_states', window)
+            assert moving_commands(recent(probe, 'joint_velocity_commands', window))
+        suite.start(victim, namespace=probe.namespace + RP_NS_SUFFIX
+                    if victim == 'rp_simulator' else None)
         resumed = probe.wait_for(
             lambda: moving_commands(recent(probe, 'joint_velocity_commands', 0.3))
             and recent(probe, 'singularity_flags', 0.3)
+            and recent(probe, 'rp/joint_states', 0.3)
             and any(np.max(np.abs(s.velocity)) > 0 for s in recent(probe, 'joint_states', 0.3)),
             timeout=15)
         assert resumed, f'the suite did not resume after restarting {victim}'
