@@ -49,7 +49,6 @@ class ArmSimulator(Node):
     def __init__(self):
         super().__init__('arm_simulator')
         self.params = declare_parameters(self, PARAMETERS, _cross_check)
-        self.add_post_set_parameters_callback(self._on_parameters_set)
         p = self.params
         self.names = list(p['joint_names'])
         self.n = len(self.names)
@@ -67,11 +66,6 @@ class ArmSimulator(Node):
         self.get_logger().info(
             f'arm simulator ready: {self.n} joints {self.names} ({p["joint_convention"]}) at '
             f'{p["rate_hz"]:g} Hz from {self.q.tolist()} rad')
-
-    def _on_parameters_set(self, params):
-        for param in params:
-            value = param.value
-            self.params[param.name] = value.tolist() if hasattr(value, 'tolist') else value
 
     def _on_command(self, msg):
         try:

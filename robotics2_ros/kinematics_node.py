@@ -116,7 +116,6 @@ class KinematicsNode(Node):
 
     def _on_parameters_set(self, params):
         for param in params:
-            self.params[param.name] = param.value
             if param.name == 'diagnostics_rate_hz':
                 self.diag_timer.timer_period_ns = int(1e9 / param.value)
 

@@ -146,7 +146,11 @@ class ParameterSpec:
 
 def declare_parameters(node, specs: Sequence[ParameterSpec],
                        cross_check: Optional[Callable[[dict], Optional[str]]] = None) -> dict:
-    """Declare ``specs`` on ``node`` with validation; return {name: value}.
+    """Declare ``specs`` on ``node`` with validation; return a live {name: value} dict.
+
+    The dict is updated after every accepted change (the first post-set callback), so a
+    node reads its parameters from it and needs its own post-set callback only for side
+    effects such as a new timer period.
 
     Args:
         node: the rclpy node.
@@ -198,10 +202,10 @@ def declare_parameters(node, specs: Sequence[ParameterSpec],
         values[spec.name] = _python_value(param.value)
     current.update(values)
     if cross_check is not None:
-        reason = cross_check(values)
+        reason = cross_check(current)
         if reason:
             raise ConfigurationError(reason)
-    return values
+    return current
 
 
 def _ros_default(spec: ParameterSpec):

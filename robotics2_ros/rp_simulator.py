@@ -234,8 +234,6 @@ class RPSimulator(Node):
     # ------------------------------------------------------------- callbacks
     def _on_parameters_set(self, params):
         for param in params:
-            value = param.value
-            self.params[param.name] = value.tolist() if hasattr(value, 'tolist') else value
             if param.name == 'publish_rate_hz':
                 self.timer.timer_period_ns = int(1e9 / param.value)
 

@@ -143,9 +143,6 @@ class TaskPriorityController(Node):
         return make_solver(p['method'])
 
     def _on_parameters_set(self, params):
-        for param in params:
-            value = param.value
-            self.params[param.name] = value.tolist() if hasattr(value, 'tolist') else value
         names = {param.name for param in params}
         if names & {'method', 'robust_threshold', 'joint_velocity_limit'}:
             self.solver = self._make_solver(self.params)

@@ -75,10 +75,18 @@ class Probe:
         assert len(msgs) >= count, f'{len(msgs)} messages on {topic} after {timeout} s'
         return msgs
 
-    def wait_for_subscribers(self, publisher, count=1, timeout=10.0):
-        """Wait until ``publisher`` is matched by ``count`` subscriptions."""
+    def wait_for_subscribers(self, publisher, count=1, timeout=10.0, settle=0.5):
+        """Wait until ``publisher`` is matched by ``count`` subscriptions.
+
+        The publisher can see the match before the subscriber has matched the new writer;
+        a message sent in between is lost (volatile durability).  So after a fresh match
+        wait ``settle`` seconds more.
+        """
+        if publisher.get_subscription_count() >= count:
+            return
         ok = self.wait_for(lambda: publisher.get_subscription_count() >= count, timeout)
         assert ok, f'no subscriber on {publisher.topic_name} after {timeout} s'
+        time.sleep(settle)
 
     def set_parameters(self, node_name, values: dict, timeout=10.0):
         """Set parameters of a remote node; return the list of SetParametersResult."""

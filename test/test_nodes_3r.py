@@ -179,9 +179,13 @@ def test_controller_parameters_refused_out_of_range_and_kept(probe, suite):
 def test_closed_loop_passes_an_algorithmic_singularity_with_primary_task_exact(probe, suite):
     q0 = [0.233, 0.307, 1.387]  # the third link approaches vertical under this command
     v, ydot = (-0.171, 0.0), 0.098
-    suite.start('arm_simulator', params={'initial_positions': str(q0)})
-    suite.start('task_priority_controller', params={'method': 'robust'})
-    suite.start('kinematics_node')
+    # The YAML files load; -p after them overrides what this test needs.
+    suite.start('arm_simulator', params_file=REPO / 'config/arm_simulator.yaml',
+                params={'initial_positions': str(q0)})
+    suite.start('task_priority_controller',
+                params_file=REPO / 'config/task_priority_controller.yaml',
+                params={'method': 'robust'})
+    suite.start('kinematics_node', params_file=REPO / 'config/kinematics.yaml')
     probe.subscribe('joint_states', JointState, depth=1000)
     probe.subscribe('singularity_margins', Float64MultiArray, depth=1000)
     probe.subscribe('joint_velocity_commands', Float64MultiArray, depth=1000)
