@@ -83,8 +83,8 @@ class KinematicsNode(Node):
 
     def __init__(self):
         super().__init__('kinematics')
-        self.params = declare_parameters(self, PARAMETERS, _cross_check)
-        self.add_post_set_parameters_callback(self._on_parameters_set)
+        self.params = declare_parameters(self, PARAMETERS, _cross_check,
+                                         on_change=self._on_parameters_set)
         p = self.params
         arm = PlanarArm(tuple(p['link_lengths']))
         self.stack = TaskStack(arm, seed_tasks(arm, p['height_link']), p['joint_convention'])
@@ -114,10 +114,9 @@ class KinematicsNode(Node):
             f'({p["joint_convention"]}), link lengths {p["link_lengths"]} m, '
             f'singular below {p["singular_threshold"]:g}, warn below {p["warn_threshold"]:g}')
 
-    def _on_parameters_set(self, params):
-        for param in params:
-            if param.name == 'diagnostics_rate_hz':
-                self.diag_timer.timer_period_ns = int(1e9 / param.value)
+    def _on_parameters_set(self, names):
+        if 'diagnostics_rate_hz' in names:
+            self.diag_timer.timer_period_ns = int(1e9 / self.params['diagnostics_rate_hz'])
 
     def _on_ee_reference(self, msg):
         try:

@@ -145,18 +145,22 @@ class ParameterSpec:
 
 
 def declare_parameters(node, specs: Sequence[ParameterSpec],
-                       cross_check: Optional[Callable[[dict], Optional[str]]] = None) -> dict:
+                       cross_check: Optional[Callable[[dict], Optional[str]]] = None,
+                       on_change: Optional[Callable[[set], None]] = None) -> dict:
     """Declare ``specs`` on ``node`` with validation; return a live {name: value} dict.
 
-    The dict is updated after every accepted change (the first post-set callback), so a
-    node reads its parameters from it and needs its own post-set callback only for side
-    effects such as a new timer period.
+    The dict is updated after every accepted change, then ``on_change`` is called with the
+    set of changed names, so a node reads its parameters from the dict and uses ``on_change``
+    only for side effects such as a new timer period.  (rclpy calls post-set callbacks in the
+    reverse order of registration, so a node's own post-set callback could run before the
+    dict is updated: use ``on_change`` instead.)
 
     Args:
         node: the rclpy node.
         specs: the node's parameter table.
         cross_check: optional check of the values taken together (after a change), returning
             an error text or None; e.g. that joint_names and link_lengths have one length.
+        on_change: optional callback run after the dict is updated, with the changed names.
 
     Raises:
         ConfigurationError: a start-up value (from YAML or --ros-args -p) is refused.
@@ -164,6 +168,7 @@ def declare_parameters(node, specs: Sequence[ParameterSpec],
     """
     by_name = {s.name: s for s in specs}
     current = {}
+    declared = []  # non-empty once every parameter is declared: no on_change before that
 
     def on_set(params):
         proposed = dict(current)
@@ -182,9 +187,13 @@ def declare_parameters(node, specs: Sequence[ParameterSpec],
         return SetParametersResult(successful=True, reason='')
 
     def post_set(params):
+        changed = set()
         for param in params:
             if param.name in by_name:
                 current[param.name] = _python_value(param.value)
+                changed.add(param.name)
+        if on_change is not None and changed and declared:
+            on_change(changed)
 
     node.add_on_set_parameters_callback(on_set)
     node.add_post_set_parameters_callback(post_set)
@@ -205,6 +214,7 @@ def declare_parameters(node, specs: Sequence[ParameterSpec],
         reason = cross_check(current)
         if reason:
             raise ConfigurationError(reason)
+    declared.append(True)
     return current
 
 

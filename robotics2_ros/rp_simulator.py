@@ -178,13 +178,12 @@ class RPSimulator(Node):
 
     def __init__(self):
         super().__init__('rp_simulator')
-        self.params = declare_parameters(self, PARAMETERS)
+        self.params = declare_parameters(self, PARAMETERS, on_change=self._on_parameters_set)
         # The core's joint checks involve read-only parameters and initial_q1(_rate), whose
         # ranges keep them valid at run time: one start-up check here, naming the parameters.
         reason = check_configuration(self.params)
         if reason:
             raise ConfigurationError(reason)
-        self.add_post_set_parameters_callback(self._on_parameters_set)
         p = self.params
         self.arm = build_model(p)
         self.integrator = build_integrator(self.arm, p)
@@ -232,10 +231,9 @@ class RPSimulator(Node):
             f'q = ({self.state[0]:g} rad, {self.state[1]:g} m)')
 
     # ------------------------------------------------------------- callbacks
-    def _on_parameters_set(self, params):
-        for param in params:
-            if param.name == 'publish_rate_hz':
-                self.timer.timer_period_ns = int(1e9 / param.value)
+    def _on_parameters_set(self, names):
+        if 'publish_rate_hz' in names:
+            self.timer.timer_period_ns = int(1e9 / self.params['publish_rate_hz'])
 
     def _on_command(self, msg):
         try:

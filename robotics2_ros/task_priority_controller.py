@@ -96,7 +96,8 @@ class TaskPriorityController(Node):
 
     def __init__(self):
         super().__init__('task_priority_controller')
-        self.params = declare_parameters(self, PARAMETERS, check_arm_parameters)
+        self.params = declare_parameters(self, PARAMETERS, check_arm_parameters,
+                                         on_change=self._on_parameters_set)
         p = self.params
         arm = PlanarArm(tuple(p['link_lengths']))
         self.stack = TaskStack(arm, seed_tasks(arm, p['height_link']), p['joint_convention'])
@@ -129,7 +130,6 @@ class TaskPriorityController(Node):
         self.watchdog = self.create_timer(1.0 / p['watchdog_rate_hz'], self._on_watchdog)
         self.diag_timer = self.create_timer(1.0 / p['diagnostics_rate_hz'],
                                             self._publish_diagnostics)
-        self.add_post_set_parameters_callback(self._on_parameters_set)
         self.get_logger().info(
             f'controller ready: method {p["method"]}, joints {list(self.reader.joint_names)} '
             f'({p["joint_convention"]}), limit {p["joint_velocity_limit"]:g} rad/s, '
@@ -142,8 +142,7 @@ class TaskPriorityController(Node):
                                  max_joint_speed=p['joint_velocity_limit'])
         return make_solver(p['method'])
 
-    def _on_parameters_set(self, params):
-        names = {param.name for param in params}
+    def _on_parameters_set(self, names):
         if names & {'method', 'robust_threshold', 'joint_velocity_limit'}:
             self.solver = self._make_solver(self.params)
             self.get_logger().info(f'method is now {self.params["method"]}')

@@ -246,3 +246,40 @@ def test_controller_watchdog_and_zero_command_on_shutdown(probe, suite):
     assert stop(proc) == 0
     last = probe.wait_for_messages('joint_velocity_commands', 1, timeout=5)[-1]
     assert list(last.data) == [0.0, 0.0, 0.0]
+
+
+def test_controller_method_and_saturation_changes_take_effect_at_once(probe, suite):
+    suite.start('task_priority_controller', params={'command_timeout': 5.0})
+    node = f'{probe.namespace}/task_priority_controller'
+    probe.subscribe('joint_velocity_commands', Float64MultiArray)
+    js = probe.publisher('joint_states', JointState)
+    vel = probe.publisher('ee_velocity_desired', TwistStamped)
+    rate = probe.publisher('second_link_height_rate_desired', Float64)
+    for pub in (js, vel, rate):
+        probe.wait_for_subscribers(pub)
+    q = (0.3, 1.1, PI / 2 + 1e-3)  # next to an algorithmic singularity
+    v = np.array([0.3, -0.2])
+    twist = TwistStamped()
+    twist.twist.linear.x, twist.twist.linear.y = float(v[0]), float(v[1])  # zero stamp
+    vel.publish(twist)
+    rate.publish(Float64(data=0.5))
+    time.sleep(0.3)
+
+    def command():
+        probe.clear()
+        js.publish(joint_state(['joint1', 'joint2', 'joint3'], q))
+        return np.array(probe.wait_for_messages('joint_velocity_commands')[0].data)
+
+    j1 = seed_jacobians(q)[0]
+    eq4_cmd = command()  # eq. (4) demands ~900 rad/s: scaled uniformly to the 2 rad/s limit
+    assert np.max(np.abs(eq4_cmd)) == pytest.approx(2.0)
+    assert np.linalg.norm(j1 @ eq4_cmd - v) > 0.1
+    for values, check in (
+            ({'method': 'robust'}, lambda c: np.max(np.abs(c)) < 0.5),
+            ({'method': 'task_priority', 'saturation': 'priority'},
+             lambda c: np.linalg.norm(j1 @ c - v) < 1e-9 and np.max(np.abs(c)) <= 2.0 + 1e-9),
+            ({'saturation': 'uniform'}, lambda c: np.allclose(c, eq4_cmd, atol=1e-12))):
+        results = probe.set_parameters(node, values)
+        assert all(r.successful for r in results)
+        cmd = command()
+        assert check(cmd), (values, cmd)
