@@ -1,6 +1,5 @@
 """The main job: `demo` on a fresh output folder, checked from the bag it leaves."""
 
-import bisect
 import json
 import math
 import subprocess
@@ -79,29 +78,30 @@ def segment_windows(messages):
 
 
 def primary_residuals(messages, window):
-    """|J1(q) qdot - v| of every moving command, recomputed from the raw messages.
+    """|J1(q) qdot - v| of every applied command, recomputed from the raw messages.
 
-    Each command is paired with the joint state it answers (one of the last few published
-    before it) and the desired velocity in force then; the first and last 0.2 s of motion are
-    left out, where the desired velocity switches on and off.
+    The plant's joint_states carry, with each position, the velocity command it applied to
+    reach it; that command was computed by the controller from one of the few positions the
+    plant published just before (one message, or a few under load).  One topic, so the
+    order is the publishing order.  The first and last 0.2 s of motion are left out, where
+    the desired velocity switches on and off; inside, it is constant.
     """
     t0, t1 = window
-    states = [(t, np.array(m.position)) for t, m in messages['/arm3r/joint_states']]
-    state_times = [t for t, _ in states]
+    states = [(t, np.array(m.position), np.array(m.velocity))
+              for t, m in messages['/arm3r/joint_states'] if t0 <= t <= t1]
     desired = [(t, np.array([m.twist.linear.x, m.twist.linear.y]))
                for t, m in messages['/arm3r/ee_velocity_desired'] if t0 <= t <= t1]
-    moving = [(t, np.array(m.data)) for t, m in messages['/arm3r/joint_velocity_commands']
-              if t0 <= t <= t1 and np.max(np.abs(m.data)) > 0]
     v_start, v_end = desired[0][0] + 0.2, desired[-1][0] - 0.2
     residuals, speeds = [], []
-    for t, qdot in moving:
+    for k, (t, _, qdot) in enumerate(states):
+        if np.max(np.abs(qdot)) == 0.0:
+            continue
         speeds.append(np.max(np.abs(qdot)))
-        if not v_start <= t <= v_end:
+        if not v_start <= t <= v_end or k < 5:
             continue
         v = next(d for td, d in reversed(desired) if td <= t)
-        k = bisect.bisect_left(state_times, t)
-        candidates = [states[i][1] for i in range(max(0, k - 4), k)]
-        residuals.append(min(np.linalg.norm(j1(q) @ qdot - v) for q in candidates))
+        residuals.append(min(np.linalg.norm(j1(states[j][1]) @ qdot - v)
+                             for j in range(k - 5, k)))
     return np.array(residuals), np.array(speeds)
 
 
