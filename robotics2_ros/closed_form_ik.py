@@ -5,10 +5,12 @@
 ``TaskPrioritySolver`` returns, computed with a handful of scalar operations instead of two
 SVDs.  With J1 (2, 3) of rows r1, r2, J2 (1, 3) of row j, v (2,) and ydot (1,):
 
-* n = r1 x r2 spans the null space of J1, and |n|^2 = det(J1 J1^T) (Lagrange's identity).  So
-  J1# = J1^T (J1 J1^T)^-1 needs only the 2x2 adjugate of G = J1 J1^T = [[a, b], [b, c]]
-  divided by |n|^2.  Taking the determinant from the cross product rather than as a c - b^2
-  keeps its rounding relative to sigma_max sigma_min, not sigma_max^2 (no cancellation).
+* n = r1 x r2 spans the null space of J1, and |n|^2 = det(J1 J1^T) (Lagrange's identity).
+  J1# = J1^T (J1 J1^T)^-1 = J1^T adj(G) / |n|^2 with G = J1 J1^T = [[a, b], [b, c]]; by the
+  BAC-CAB rule its columns are (r2 x n, n x r1) / |n|^2 (the dual basis of r1, r2 in the
+  row space), so J1# v = m x n with m = (v1 r2 - v2 r1) / |n|^2.  This form never builds G
+  (which would square the condition number of J1) and takes the determinant from the cross
+  product, not as a c - b^2: its rounding stays eps times cond(J1), as the SVD's does.
 * P1 = I - J1# J1 = n n^T / |n|^2, so J2 P1 = (j.n / |n|^2) n^T: its one singular value is
   |j.n| / |n| and its pseudoinverse is n / (j.n).  Eq. (4) becomes
   qdot = J1# v + n (ydot - j J1# v) / (j.n)
@@ -61,9 +63,9 @@ NEAR_SINGULAR_FACTOR = 2.0
 DEFAULT_CONDITION_LIMIT = 1e3
 
 _ZEROS = (0.0, 0.0)
+_ONES = (1.0, 1.0)
 _sqrt = math.sqrt
 _isfinite = math.isfinite
-_ONES = (1.0, 1.0)
 
 
 class ClosedFormTaskPrioritySolver(VelocitySolver):

@@ -7,6 +7,7 @@ the flag is set calls the node's ``on_shutdown()`` (publish zeros, close a bag) 
 context is still alive, then destroys the node and shuts rclpy down.  No traceback is printed.
 """
 
+import os
 import signal
 import sys
 import time
@@ -20,6 +21,24 @@ from robotics2_ros.node_params import ConfigurationError
 
 #: Longest time a stop request waits before the spin loop notices it [s].
 SPIN_SLICE = 0.05
+#: Environment variable choosing the executor: ``single`` (default) or ``events``.
+EXECUTOR_ENV = 'ROBOTICS2_EXECUTOR'
+
+
+def make_executor():
+    """Return the executor named by $ROBOTICS2_EXECUTOR.
+
+    ``single`` (default): rclpy's SingleThreadedExecutor.  ``events``: rclpy's experimental
+    C++ EventsExecutor (Jazzy), which costs less per message, most of all on nodes with many
+    entities (parameter services, timers); see bench/README.md.
+    """
+    choice = os.environ.get(EXECUTOR_ENV, 'single')
+    if choice == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    if choice != 'single':
+        raise ConfigurationError(f'{EXECUTOR_ENV} = {choice!r} is not one of single, events')
+    return SingleThreadedExecutor()
 
 
 class StopRequested:
@@ -47,8 +66,9 @@ def run(node_factory: Callable, name: str, args=None) -> int:
     signal.signal(signal.SIGTERM, stop)
     node = None
     code = 0
-    executor = SingleThreadedExecutor()
+    executor = None
     try:
+        executor = make_executor()
         node = node_factory()
         executor.add_node(node)
         while not stop and rclpy.ok():
@@ -67,9 +87,11 @@ def run(node_factory: Callable, name: str, args=None) -> int:
                 node.on_shutdown()
             except Exception as err:  # shutdown must go on whatever a hook does
                 node.get_logger().error(f'shutdown hook failed: {err}')
-            executor.remove_node(node)
+            if executor is not None:
+                executor.remove_node(node)
             node.destroy_node()
-        executor.shutdown()
+        if executor is not None:
+            executor.shutdown()
         rclpy.try_shutdown()
     return code
 

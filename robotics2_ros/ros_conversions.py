@@ -47,8 +47,8 @@ class JointStateReader:
         if len(msg.position) != len(names):
             raise InputError(f'joint_states has {len(names)} names but {len(msg.position)} '
                              'positions')
-        positions = np.fromiter((msg.position[i] for i in index), float, len(index))
-        if not np.all(np.isfinite(positions)):
+        positions = np.asarray(msg.position, dtype=float)[index]
+        if not np.isfinite(positions).all():
             bad = [n for n, p in zip(self.joint_names, positions) if not math.isfinite(p)]
             raise InputError(f'joint_states position of {", ".join(bad)} is not finite')
         velocities = None
@@ -56,8 +56,8 @@ class JointStateReader:
             if len(msg.velocity) != len(names):
                 raise InputError(f'joint_states has {len(names)} names but '
                                  f'{len(msg.velocity)} velocities')
-            velocities = np.fromiter((msg.velocity[i] for i in index), float, len(index))
-            if not np.all(np.isfinite(velocities)):
+            velocities = np.asarray(msg.velocity, dtype=float)[index]
+            if not np.isfinite(velocities).all():
                 bad = [n for n, v in zip(self.joint_names, velocities) if not math.isfinite(v)]
                 raise InputError(f'joint_states velocity of {", ".join(bad)} is not finite')
         elif need_velocity:
@@ -77,7 +77,7 @@ class JointStateReader:
         missing = [n for n in self.joint_names if n not in seen]
         if missing:
             raise InputError(f'joint_states lacks joint(s) {", ".join(missing)}')
-        return [names.index(n) for n in self.joint_names]
+        return np.array([names.index(n) for n in self.joint_names])
 
 
 def read_array(msg, length: int, what: str) -> np.ndarray:

@@ -112,9 +112,13 @@ class TaskStack:
         self._coordinate_map = relative_to_absolute_map(arm.num_joints)
         self.dims = tuple(t.dim for t in self.tasks)
 
-    def absolute(self, q: np.ndarray) -> np.ndarray:
-        """Absolute link angles [rad] of a configuration given in this stack's convention."""
-        q = self.arm.check_configuration(q)
+    def absolute(self, q: np.ndarray, checked: bool = False) -> np.ndarray:
+        """Absolute link angles [rad] of a configuration given in this stack's convention.
+
+        ``checked=True`` skips the shape/finiteness check for callers that already did it.
+        """
+        if not checked:
+            q = self.arm.check_configuration(q)
         return q if self.convention == ABSOLUTE else relative_to_absolute(q)
 
     def values(self, q: np.ndarray) -> list:
@@ -122,9 +126,9 @@ class TaskStack:
         q_abs = self.absolute(q)
         return [t.value(q_abs) for t in self.tasks]
 
-    def jacobians(self, q: np.ndarray) -> list:
+    def jacobians(self, q: np.ndarray, checked: bool = False) -> list:
         """Task Jacobians w.r.t. the stack's joint coordinates, one (dim, n) array per task."""
-        q_abs = self.absolute(q)
+        q_abs = self.absolute(q, checked)
         jacs = [t.jacobian(q_abs) for t in self.tasks]
         if self.convention == ABSOLUTE:
             return jacs

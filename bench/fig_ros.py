@@ -1,0 +1,324 @@
+"""Figures 3 and 4: controller latency and sustained rate, against a raw rclpy echo.
+
+Both use ``ros_driver.Driver`` in this process and the targets as their own processes: the
+installed ``task_priority_controller`` (config/task_priority_controller.yaml), the echo
+(``bench/echo_node.py``) and, as a what-if, the same controller on rclpy's experimental
+EventsExecutor (``bench/controller_events.py``, ROBOTICS2_EXECUTOR=events).
+"""
+
+import collections
+import gc
+import re
+import shutil
+import statistics
+import subprocess
+import time
+import timeit
+
+import numpy as np
+import psutil
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from common import (at_least, at_most, bench_script, Figure, Measure, paired_spread,
+                    percentile, project_process, Ratio)
+from robotics2_ros.closed_form_ik import ClosedFormTaskPrioritySolver
+from robotics2_ros.ros_conversions import float64_array
+from robotics2_ros.velocity_ik import scale_to_limit
+from ros_driver import configuration_cycle, controller_answers, Driver
+
+ECHO, CONTROLLER, WHAT_IF = 'echo', 'controller', 'controller on EventsExecutor (what-if)'
+NAMESPACES = {ECHO: '/bench_echo', CONTROLLER: '/bench_ctl', WHAT_IF: '/bench_ctl_events'}
+LATENCY_RATE_HZ = 1000.0
+SUSTAINED_RATES_HZ = (500.0, 750.0, 1000.0, 1250.0, 1500.0, 2000.0, 3000.0, 4000.0)
+P50_TARGET, P99_TARGET, SUSTAINED_TARGET = 1.2, 1.5, 0.8
+
+
+class Targets:
+    """The three target processes and the driver's view of them."""
+
+    def __init__(self, log_dir, what_if=True):
+        cycle = configuration_cycle()
+        fast_solver = ClosedFormTaskPrioritySolver()
+        fast_answers = controller_answers(cycle, fast_solver)
+        self.fast_share = fast_solver.fast_solves / len(cycle)
+        self.driver = Driver(cycle)
+        self.procs = {}
+        labels = [ECHO, CONTROLLER] + ([WHAT_IF] if what_if else [])
+        expected = {ECHO: cycle, CONTROLLER: fast_answers, WHAT_IF: fast_answers}
+        for label in labels:
+            self.driver.add_target(label, NAMESPACES[label], expected[label],
+                                   wants_desired=label != ECHO)
+        self.procs[ECHO] = bench_script('echo_node.py', log_dir, namespace=NAMESPACES[ECHO])
+        self.procs[CONTROLLER] = project_process(
+            'task_priority_controller', log_dir, namespace=NAMESPACES[CONTROLLER],
+            config='task_priority_controller.yaml')
+        if what_if:
+            self.procs[WHAT_IF] = bench_script(
+                'controller_events.py', log_dir, label='controller_events',
+                args=['--ros-args', '-r', f'__ns:={NAMESPACES[WHAT_IF]}', '--params-file',
+                      _config('task_priority_controller.yaml')])
+        self.labels = labels
+
+    def start(self):
+        """Wait for every match; return None or why not."""
+        return self.driver.wait_connected(list(self.driver.targets.values()), 30.0,
+                                          self._dead)
+
+    def _dead(self):
+        for label, proc in self.procs.items():
+            if not proc.running():
+                return f'{label} exited {proc.proc.returncode}: {proc.log_tail(600)}'
+        return None
+
+    def stream(self, label, rate_hz, seconds):
+        """Stream to one target; the result also carries its CPU share [% of a core]."""
+        target = self.driver.targets[label]
+        handle = psutil.Process(self.procs[label].pid)
+        before, t0 = handle.cpu_times(), time.perf_counter()
+        sent = self.driver.send(target, rate_hz, seconds)
+        after, t1 = handle.cpu_times(), time.perf_counter()
+        self.driver.spin_for(0.4)  # the last answers, the target's queue drained
+        result = self.driver.collect(target, sent)
+        result.cpu_percent = 100.0 * (after.user + after.system - before.user - before.system
+                                      ) / (t1 - t0)
+        return result
+
+    def close(self):
+        codes = {label: proc.stop() for label, proc in self.procs.items()}
+        self.driver.close()
+        return codes
+
+
+def _config(name):
+    from robotics2_ros.processes import share_file
+    return str(share_file('config', name))
+
+
+def latency(targets, quick=False):
+    """Figure 3; ``targets`` is a started ``Targets``."""
+    start = time.monotonic()
+    rounds, seconds = (2, 3.0) if quick else (6, 5.0)
+    fig = Figure(3, f'Controller latency at {LATENCY_RATE_HZ:g} Hz',
+                 'Time from publishing joint_states (driver) to receiving the '
+                 'joint_velocity_commands that answers it, through each target process, '
+                 f'reliable depth 10, {LATENCY_RATE_HZ:g} Hz. Rounds alternate between the '
+                 f'targets ({rounds} rounds of {seconds:g} s each, {rounds * seconds:g} s per '
+                 'target); per-round p50 / p99 give min / median / max, the ratios use all '
+                 'messages of the run pooled. Baseline: the raw rclpy echo.')
+    for label in targets.labels:  # warm-up, not recorded
+        targets.stream(label, LATENCY_RATE_HZ, 1.0)
+    results = {label: [] for label in targets.labels}
+    for _ in range(rounds):
+        for label in targets.labels:
+            results[label].append(targets.stream(label, LATENCY_RATE_HZ, seconds))
+    pooled = {}
+    for label, runs in results.items():
+        lat = sorted(x * 1e3 for r in runs for x in r.latencies)
+        pooled[label] = {'p50': percentile(lat, 50), 'p90': percentile(lat, 90),
+                         'p99': percentile(lat, 99), 'max': lat[-1] if lat else float('nan'),
+                         'sent': sum(r.sent for r in runs),
+                         'dropped': sum(r.dropped for r in runs),
+                         'zeros': sum(r.zero_answers for r in runs),
+                         'unmatched': sum(r.unmatched for r in runs),
+                         'rate': statistics.median(r.achieved_rate_hz for r in runs)}
+        fig.measures.append(Measure(f'{label}: p50', 'ms', [
+            percentile(sorted(r.latencies), 50) * 1e3 for r in runs if r.latencies]))
+        fig.measures.append(Measure(f'{label}: p99', 'ms', [
+            percentile(sorted(r.latencies), 99) * 1e3 for r in runs if r.latencies]))
+        fig.measures.append(Measure(f'{label}: dropped per round', 'messages',
+                                    [r.dropped for r in runs]))
+        fig.measures.append(Measure(f'{label}: CPU while streaming', '% of a core',
+                                    [r.cpu_percent for r in runs]))
+    echo = pooled[ECHO]
+    for label in targets.labels[1:]:
+        mine = pooled[label]
+        what_if = label == WHAT_IF
+        p50, p99 = mine['p50'] / echo['p50'], mine['p99'] / echo['p99']
+        fig.ratios += [
+            Ratio(f'{label} p50 / echo p50', p50, '' if what_if else f'<= {P50_TARGET:g}',
+                  None if what_if else at_most(p50, P50_TARGET)),
+            Ratio(f'{label} p99 / echo p99', p99, '' if what_if else f'<= {P99_TARGET:g}',
+                  None if what_if else at_most(p99, P99_TARGET)),
+            Ratio(f'{label} dropped messages', mine['dropped'], '' if what_if else '0',
+                  None if what_if else mine['dropped'] == 0, unit='of ' + str(mine['sent'])),
+        ]
+    fig.ratios.append(Ratio('echo dropped messages', echo['dropped'], unit=f'of {echo["sent"]}'))
+    for label, stats in pooled.items():
+        fig.notes.append(
+            f'{label}, pooled: p50 {stats["p50"]:.3f} ms, p90 {stats["p90"]:.3f} ms, p99 '
+            f'{stats["p99"]:.3f} ms, max {stats["max"]:.3f} ms; {stats["dropped"]} of '
+            f'{stats["sent"]} unanswered, {stats["zeros"]} zero commands, '
+            f'{stats["unmatched"]} unmatched answers; send rate achieved '
+            f'{stats["rate"]:.0f} Hz.')
+    fig.notes += [
+        f'Driver: one rclpy node spun by an {targets.driver.executor_name} in the sending '
+        'thread; the controller also gets ee_velocity_desired = (0.05, 0.03) m/s and '
+        'second_link_height_rate_desired = 0.01 m/s at 50 Hz, so its command depends on '
+        'every joint_states, and each answer is matched by value to the message it answers.',
+        'The controller answers method task_priority with the closed-form fast path '
+        f"(closed_form_ik; it answers {100 * targets.fast_share:.0f} % of the cycle's "
+        'configurations itself). The what-if row runs the same installed controller on '
+        "rclpy's experimental EventsExecutor (bench/controller_events.py, opt-in with "
+        'ROBOTICS2_EXECUTOR=events); no target is judged on it.',
+    ]
+    if not quick and rounds * seconds < 30.0:
+        fig.notes.append('Shortened from 30 s per target.')
+    fig.seconds = time.monotonic() - start
+    return fig
+
+
+def sustained(targets, quick=False):
+    """Figure 4; ``targets`` is a started ``Targets``."""
+    start = time.monotonic()
+    seconds, repetitions = (2.0, 1) if quick else (2.0, 2)
+    rates = SUSTAINED_RATES_HZ[:5] if quick else SUSTAINED_RATES_HZ
+    fig = Figure(4, 'Sustained joint_states rate',
+                 f'The rate steps up ({", ".join(f"{r:g}" for r in rates)} Hz, {seconds:g} s '
+                 'each, the targets alternating at every step); a target sustains a rate when '
+                 'it answers every message sent at it, and is not tried further after two '
+                 f'failed steps. The step-up is repeated {repetitions} times; min / median / '
+                 'max are over the repetitions. Baseline: the raw rclpy echo.')
+    best = {label: [] for label in targets.labels}
+    table = {label: [] for label in targets.labels}
+    for repetition in range(repetitions):
+        reached = {label: 0.0 for label in targets.labels}
+        failures = {label: 0 for label in targets.labels}
+        rows = {label: [] for label in targets.labels}
+        for rate in rates:
+            for label in targets.labels:
+                if failures[label] >= 2:
+                    continue
+                result = targets.stream(label, rate, seconds)
+                ok = result.dropped == 0 and result.unmatched == 0
+                if ok and rate > reached[label]:
+                    reached[label] = rate
+                failures[label] = 0 if ok else failures[label] + 1
+                rows[label].append(f'{rate:g}: {result.answered}/{result.sent}')
+        for label in targets.labels:
+            best[label].append(reached[label])
+            table[label].append(f'run {repetition + 1}: ' + ', '.join(rows[label]))
+    for label in targets.labels:
+        fig.measures.append(Measure(f'{label}: highest sustained rate', 'Hz', best[label]))
+    echo = statistics.median(best[ECHO])
+    for label in targets.labels[1:]:
+        value = statistics.median(best[label]) / echo if echo else float('nan')
+        what_if = label == WHAT_IF
+        fig.ratios.append(Ratio(f'{label} / echo (medians)', value,
+                                '' if what_if else f'>= {SUSTAINED_TARGET:g}',
+                                None if what_if else at_least(value, SUSTAINED_TARGET),
+                                paired_spread(best[label], best[ECHO])))
+    for label, rows in table.items():
+        fig.notes.append(f'{label}, answered/sent per rate [Hz]: ' + '; '.join(rows) + '.')
+    fig.seconds = time.monotonic() - start
+    return fig
+
+
+def profile(targets, log_dir, rate_hz=500.0, seconds=8.0, labels=(CONTROLLER, ECHO)):
+    """Sample the targets with py-spy while streaming at ``rate_hz``; return the summary.
+
+    Returns {label: (samples, [(share, function) inclusive], [(share, function) self])}, or a
+    string saying why not (py-spy missing).
+    """
+    spy = shutil.which('py-spy')
+    if spy is None:
+        return 'py-spy is not installed (pip install -r bench/requirements.txt)'
+    summary = {}
+    for label in labels:
+        out = log_dir / f'py-spy_{label.split()[0]}.txt'
+        proc = targets.procs[label]
+        recorder = subprocess.Popen(
+            [spy, 'record', '--pid', str(proc.pid), '--duration', str(int(seconds)), '--rate',
+             '250', '--nonblocking', '--format', 'raw', '--output', str(out)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+        targets.driver.spin_for(1.0)  # py-spy attached
+        targets.stream(label, rate_hz, seconds - 1.5)
+        try:
+            recorder.wait(30)
+        except subprocess.TimeoutExpired:
+            recorder.kill()
+        summary[label] = collapse(out) if out.is_file() else (0, [], [])
+    return summary
+
+
+def collapse(path, top=25):
+    """Return (samples, inclusive, self) shares of a py-spy ``--format raw`` file."""
+    inclusive, own = collections.Counter(), collections.Counter()
+    total = 0
+    for line in path.read_text().splitlines():
+        if not line.strip():
+            continue
+        stack, count = line.rsplit(' ', 1)
+        count = int(count)
+        total += count
+        frames = [re.sub(r':\d+\)$', ')', f) for f in stack.split(';')]
+        for frame in set(frames):
+            inclusive[frame] += count
+        own[frames[-1]] += count
+    share = (lambda counter: [(100.0 * n / total, f) for f, n in counter.most_common(top)]
+             ) if total else (lambda counter: [])
+    return total, share(inclusive), share(own)
+
+
+def callback_costs(repeats=5, calls=2000):
+    """Time the controller's joint_states callback and its parts in this process.
+
+    Builds the installed ``TaskPriorityController`` (parameter defaults, the config's values)
+    without spinning it, feeds it fresh desired velocities, and times ``_on_joint_states`` and
+    the pieces it is made of, best of ``repeats`` runs of ``calls`` calls [us per call].  Its
+    publishers have no subscribers here, so a publish costs less than in the running suite.
+    """
+    from robotics2_ros.task_priority_controller import TaskPriorityController
+    node = TaskPriorityController()
+    try:
+        msg = JointState(name=['joint1', 'joint2', 'joint3'], position=[0.2, 0.9, -0.6])
+        v, ydot = np.array([0.05, 0.03]), np.array([0.01])
+        q = np.array(msg.position)
+        j1, j2 = node.stack.jacobians(q)
+        general, fast = node.solver, ClosedFormTaskPrioritySolver()
+        qdot = general.solve([j1, j2], [v, ydot]).qdot
+
+        def callback():
+            node.ee_velocity.set(v)
+            node.height_rate.set(ydot)
+            node._on_joint_states(msg)
+
+        def with_solver(solver):
+            def run():
+                node.solver = solver
+                callback()
+            return run
+
+        def residuals():
+            node.pub_residuals.publish(float64_array(
+                (float(np.linalg.norm(j1 @ qdot - v)), float(np.linalg.norm(j2 @ qdot - ydot)),
+                 1.0), ('primary', 'secondary', 'scale')))
+
+        pieces = [
+            ("whole callback, make_solver('task_priority') (as shipped)", with_solver(general)),
+            ('whole callback, closed-form fast path wired in', with_solver(fast)),
+            ('part: JointStateReader.read', lambda: node.reader.read(msg)),
+            ('part: _task_velocities (freshness, clock)', node._task_velocities),
+            ('part: TaskStack.jacobians', lambda: node.stack.jacobians(q)),
+            ("part: make_solver('task_priority').solve",
+             lambda: general.solve([j1, j2], [v, ydot])),
+            ('part: ClosedFormTaskPrioritySolver.solve', lambda: fast.solve([j1, j2], [v, ydot])),
+            ('part: scale_to_limit', lambda: scale_to_limit(qdot, 2.0)),
+            ('part: command: float64_array + publish', lambda: node.pub_cmd.publish(
+                float64_array(qdot))),
+            ('part: command_residuals: 2 norms + float64_array + publish', residuals),
+            ("the echo's callback body: Float64MultiArray + publish",
+             lambda: node.pub_cmd.publish(Float64MultiArray(data=list(msg.position)))),
+        ]
+        costs = []
+        gc.disable()
+        try:
+            for label, fn in pieces:
+                best = min(timeit.repeat(fn, number=calls, repeat=repeats)) / calls
+                costs.append((label, best * 1e6))
+        finally:
+            gc.enable()
+        node.solver = general
+        return costs
+    finally:
+        node.destroy_node()

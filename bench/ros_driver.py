@@ -1,0 +1,263 @@
+"""The measuring process of the ROS figures: streams joint_states, times the answers.
+
+``Driver`` is one rclpy node in the benchmark process.  It publishes ``joint_states`` to a
+target in its namespace at a fixed rate and records, in the subscription callback, the
+``time.perf_counter()`` of every ``joint_velocity_commands`` that comes back.  Sends and receipts
+are paired afterwards by value: message ``s`` carries configuration ``s mod M`` of a fixed cycle,
+and the answer to it is known in advance (the positions for the echo, the controller's command
+for the controller), so a lost message shows up as a skipped sequence number, never as a
+shifted pairing.  It spins an ``EventsExecutor`` (``rclpy.experimental``) in the sending thread
+itself: no second thread, no GIL hand-over inside a measured interval.
+"""
+
+from dataclasses import dataclass, field
+import math
+import time
+from typing import Callable, Optional, Sequence
+
+from geometry_msgs.msg import TwistStamped
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+
+QOS_DEPTH = 10
+JOINT_NAMES = ('joint1', 'joint2', 'joint3')
+#: The controller's desired velocities during a stream: end-effector [m/s], link-2 tip [m/s].
+DESIRED_V = (0.05, 0.03)
+DESIRED_YDOT = 0.01
+#: Rate of the desired velocities [Hz], as the scenario player sends them.
+DESIRED_RATE_HZ = 50.0
+#: Answers are matched to the expected values within this [rad/s] (or rad for the echo).
+MATCH_TOLERANCE = 1e-9
+#: How far ahead of the next expected sequence number an answer is looked for.
+MATCH_WINDOW = 256
+
+
+def make_executor():
+    """Return an EventsExecutor, or a SingleThreadedExecutor where rclpy has none."""
+    try:
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(), 'EventsExecutor'
+    except ImportError:
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor(), 'SingleThreadedExecutor'
+
+
+def configuration_cycle(count: int = 10000) -> np.ndarray:
+    """Return ``count`` distinct configurations [rad] on a closed loop around the soak start."""
+    theta = 2.0 * math.pi * np.arange(count) / count
+    q0 = np.array([0.2, 0.9, -0.6])
+    return q0 + 0.3 * np.stack([np.sin(theta), np.sin(theta + 2.0), np.sin(theta + 4.0)], 1)
+
+
+def controller_answers(cycle: np.ndarray, solver=None) -> np.ndarray:
+    """Return what task_priority_controller (config defaults) commands at each configuration.
+
+    Its pipeline at config/task_priority_controller.yaml: absolute angles, unit links, eq. (4)
+    on the seed's two tasks with the desired velocities above, uniform scaling to 2 rad/s.
+    """
+    from robotics2_ros.planar_arm import PlanarArm
+    from robotics2_ros.tasks import seed_tasks, TaskStack
+    from robotics2_ros.velocity_ik import make_solver, scale_to_limit
+    arm = PlanarArm((1.0, 1.0, 1.0))
+    stack = TaskStack(arm, seed_tasks(arm, 2), 'absolute')
+    solver = solver or make_solver('task_priority')
+    v, ydot = np.array(DESIRED_V), np.array([DESIRED_YDOT])
+    return np.array([scale_to_limit(solver.solve(stack.jacobians(q), [v, ydot]).qdot, 2.0)[0]
+                     for q in cycle])
+
+
+@dataclass
+class Target:
+    """One node under test: its namespace, the expected answers and what came back."""
+
+    label: str
+    namespace: str
+    expected: np.ndarray
+    wants_desired: bool = False
+    receipts: list = field(default_factory=list)
+    pub: object = None
+    sub: object = None
+    desired: tuple = ()
+
+
+@dataclass
+class Sent:
+    """What ``Driver.send`` sent: sequence numbers from ``first_seq``, send times [s]."""
+
+    rate_hz: float
+    first_seq: int
+    sends: np.ndarray
+    achieved: float
+
+
+@dataclass
+class StreamResult:
+    """One stream to one target."""
+
+    rate_hz: float
+    sent: int
+    achieved_rate_hz: float
+    latencies: list            # seconds, of the answered messages, in sequence order
+    answered: int
+    zero_answers: int           # all-zero commands (watchdog or stale desired velocities)
+    unmatched: int              # answers equal to no expected value in the window
+    cpu_percent: float = math.nan   # of the target while sending, % of a core
+
+    @property
+    def dropped(self) -> int:
+        return self.sent - self.answered
+
+
+class Driver:
+    """Streams joint_states to targets and pairs their answers (see the module docstring)."""
+
+    def __init__(self, cycle: np.ndarray):
+        self.node = Node('bench_driver')
+        self.executor, self.executor_name = make_executor()
+        self.executor.add_node(self.node)
+        self.cycle = cycle
+        self.targets = {}
+        self.seq = 0
+        self._msg = JointState(name=list(JOINT_NAMES), position=[0.0, 0.0, 0.0])
+
+    def add_target(self, label: str, namespace: str, expected: np.ndarray,
+                   wants_desired: bool = False) -> Target:
+        target = Target(label, namespace, np.asarray(expected), wants_desired)
+        receipts = target.receipts
+        perf = time.perf_counter
+
+        def on_answer(msg, receipts=receipts):
+            receipts.append((perf(), msg.data))
+
+        target.pub = self.node.create_publisher(JointState, f'{namespace}/joint_states',
+                                                QOS_DEPTH)
+        target.sub = self.node.create_subscription(
+            Float64MultiArray, f'{namespace}/joint_velocity_commands', on_answer, QOS_DEPTH)
+        if wants_desired:
+            target.desired = (
+                self.node.create_publisher(TwistStamped, f'{namespace}/ee_velocity_desired',
+                                           QOS_DEPTH),
+                self.node.create_publisher(Float64,
+                                           f'{namespace}/second_link_height_rate_desired',
+                                           QOS_DEPTH))
+        self.targets[label] = target
+        return target
+
+    def spin_for(self, seconds: float):
+        end = time.perf_counter() + seconds
+        while True:
+            left = end - time.perf_counter()
+            if left <= 0.0:
+                return
+            self.executor.spin_once(timeout_sec=min(left, 0.05))
+
+    def connected(self, target: Target) -> bool:
+        ok = (target.pub.get_subscription_count() > 0
+              and self.node.count_publishers(f'{target.namespace}/joint_velocity_commands') > 0)
+        if target.wants_desired:
+            ok = ok and all(p.get_subscription_count() > 0 for p in target.desired)
+        return ok
+
+    def wait_connected(self, targets: Sequence[Target], timeout: float = 30.0,
+                       alive: Callable[[], Optional[str]] = None) -> Optional[str]:
+        """Wait until every target is matched both ways; return None or why not."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if alive is not None and alive():
+                return alive()
+            if all(self.connected(t) for t in targets):
+                self.spin_for(0.5)  # both sides of every match settled
+                return None
+            self.spin_for(0.05)
+        missing = [t.label for t in targets if not self.connected(t)]
+        return f'no match with {", ".join(missing)} after {timeout:g} s'
+
+    def _publish_desired(self, target: Target):
+        twist = TwistStamped()
+        twist.twist.linear.x, twist.twist.linear.y = DESIRED_V
+        target.desired[0].publish(twist)
+        target.desired[1].publish(Float64(data=DESIRED_YDOT))
+
+    def send(self, target: Target, rate_hz: float, seconds: float) -> 'Sent':
+        """Send joint_states at ``rate_hz`` for ``seconds`` (receipts keep being recorded)."""
+        if target.wants_desired:  # fresh desired velocities before the first joint_states
+            self._publish_desired(target)
+            self.spin_for(0.05)
+        period = 1.0 / rate_hz
+        count = int(round(rate_hz * seconds))
+        first_seq = self.seq
+        sends = np.empty(count)
+        target.receipts.clear()
+        msg = self._msg
+        cycle = self.cycle.tolist()
+        size = len(cycle)
+        spin_once = self.executor.spin_once
+        publish = target.pub.publish
+        perf = time.perf_counter
+        desired_period = 1.0 / DESIRED_RATE_HZ
+        next_desired = perf() + desired_period
+        t0 = perf() + 0.01
+        for i in range(count):
+            deadline = t0 + i * period
+            while True:
+                now = perf()
+                if now >= deadline:
+                    break
+                spin_once(timeout_sec=deadline - now)
+            msg.position = cycle[(first_seq + i) % size]
+            sends[i] = perf()
+            publish(msg)
+            if target.wants_desired and sends[i] >= next_desired:
+                self._publish_desired(target)
+                next_desired += desired_period
+        self.seq += count
+        elapsed = sends[-1] - sends[0] if count > 1 else 0.0
+        return Sent(rate_hz, first_seq, sends,
+                    (count - 1) / elapsed if elapsed > 0 else math.nan)
+
+    def collect(self, target: Target, sent: 'Sent') -> StreamResult:
+        """Pair what came back with what was sent (call after a drain)."""
+        return self._pair(target, sent.first_seq, sent.sends, sent.rate_hz, sent.achieved)
+
+    def stream(self, target: Target, rate_hz: float, seconds: float,
+               drain: float = 0.4) -> StreamResult:
+        """Send, wait ``drain`` seconds for the last answers, pair; return the result."""
+        sent = self.send(target, rate_hz, seconds)
+        self.spin_for(drain)
+        return self.collect(target, sent)
+
+    def _pair(self, target, first_seq, sends, rate_hz, achieved):
+        expected = target.expected
+        size = len(expected)
+        count = len(sends)
+        latencies = []
+        answered = zeros = unmatched = 0
+        next_index = 0
+        for received, data in list(target.receipts):
+            values = np.asarray(data, dtype=float)
+            if values.shape != expected.shape[1:]:
+                unmatched += 1
+                continue
+            if not np.any(values):
+                zeros += 1
+                continue
+            found = None
+            for index in range(next_index, min(count, next_index + MATCH_WINDOW)):
+                if np.max(np.abs(values - expected[(first_seq + index) % size])) <= \
+                        MATCH_TOLERANCE:
+                    found = index
+                    break
+            if found is None:
+                unmatched += 1
+                continue
+            latencies.append(received - sends[found])
+            answered += 1
+            next_index = found + 1
+        return StreamResult(rate_hz, count, achieved, latencies, answered, zeros, unmatched)
+
+    def close(self):
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        self.executor.shutdown()
