@@ -18,7 +18,7 @@ from std_srvs.srv import Trigger
 
 from robotics2_ros.kinematics_node import arm_parameter_specs, check_arm_parameters
 from robotics2_ros.node_params import declare_parameters, ParameterSpec
-from robotics2_ros.node_runtime import main_for, ThrottledLog
+from robotics2_ros.node_runtime import create_publisher, main_for, ThrottledLog
 from robotics2_ros.ros_conversions import InputError, read_array
 
 QOS_DEPTH = 10
@@ -58,7 +58,7 @@ class ArmSimulator(Node):
         self.command = np.zeros(self.n)
         self.command_time = -math.inf
         self.log = ThrottledLog(self.get_logger())
-        self.pub = self.create_publisher(JointState, 'joint_states', QOS_DEPTH)
+        self.pub = create_publisher(self, JointState, 'joint_states')
         self.create_subscription(Float64MultiArray, 'joint_velocity_commands', self._on_command,
                                  QOS_DEPTH)
         self.create_service(Trigger, '~/reset', self._on_reset)

@@ -17,7 +17,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, UInt8MultiArray
 
 from robotics2_ros.node_params import declare_parameters, ParameterSpec
-from robotics2_ros.node_runtime import main_for, ThrottledLog
+from robotics2_ros.node_runtime import (
+    create_publisher, create_side_subscription, main_for, ThrottledLog)
 from robotics2_ros.planar_arm import CONVENTIONS, PlanarArm
 from robotics2_ros.ros_conversions import (
     diagnostic_status, float64_array, InputError, JointStateReader, read_finite, uint8_array)
@@ -95,18 +96,17 @@ class KinematicsNode(Node):
         self.last_report = None
         self.last_level = None
 
-        self.pub_ee = self.create_publisher(PointStamped, 'ee_position', QOS_DEPTH)
-        self.pub_height = self.create_publisher(Float64, 'second_link_height', QOS_DEPTH)
-        self.pub_errors = self.create_publisher(Float64MultiArray, 'task_errors', QOS_DEPTH)
-        self.pub_flags = self.create_publisher(UInt8MultiArray, 'singularity_flags', QOS_DEPTH)
-        self.pub_margins = self.create_publisher(
-            Float64MultiArray, 'singularity_margins', QOS_DEPTH)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', QOS_DEPTH)
+        self.pub_ee = create_publisher(self, PointStamped, 'ee_position')
+        self.pub_height = create_publisher(self, Float64, 'second_link_height')
+        self.pub_errors = create_publisher(self, Float64MultiArray, 'task_errors')
+        self.pub_flags = create_publisher(self, UInt8MultiArray, 'singularity_flags')
+        self.pub_margins = create_publisher(self, Float64MultiArray, 'singularity_margins')
+        self.pub_diag = create_publisher(self, DiagnosticArray, '/diagnostics')
         self.create_subscription(JointState, 'joint_states', self._on_joint_states, QOS_DEPTH)
-        self.create_subscription(PointStamped, 'ee_position_reference', self._on_ee_reference,
-                                 QOS_DEPTH)
-        self.create_subscription(Float64, 'second_link_height_reference',
-                                 self._on_height_reference, QOS_DEPTH)
+        create_side_subscription(self, PointStamped, 'ee_position_reference',
+                                 self._on_ee_reference)
+        create_side_subscription(self, Float64, 'second_link_height_reference',
+                                 self._on_height_reference)
         self.diag_timer = self.create_timer(1.0 / p['diagnostics_rate_hz'],
                                             self._publish_diagnostics)
         self.get_logger().info(

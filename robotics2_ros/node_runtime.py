@@ -14,6 +14,7 @@ import time
 from typing import Callable
 
 import rclpy
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
@@ -21,6 +22,34 @@ from robotics2_ros.node_params import ConfigurationError
 
 #: Longest time a stop request waits before the spin loop notices it [s].
 SPIN_SLICE = 0.05
+#: Reliable, volatile, keep-last depth of every topic of the suite (as ros2_control).
+QOS_DEPTH = 10
+_NO_PUBLISHER_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
+
+
+def create_publisher(node, msg_type, topic: str, depth: int = QOS_DEPTH):
+    """``node.create_publisher`` without the default QoS event handlers.
+
+    rclpy gives every publisher and subscription two default event handlers (incompatible
+    QoS, incompatible type), each a waitable the executor polls on every wait.  An
+    incompatible pair is reported on both sides, so subscriptions keep theirs and publishers
+    go without: less executor work per message (see bench/README.md).
+    """
+    return node.create_publisher(msg_type, topic, depth, event_callbacks=_NO_PUBLISHER_EVENTS)
+
+
+_NO_SUBSCRIPTION_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
+
+
+def create_side_subscription(node, msg_type, topic: str, callback, depth: int = QOS_DEPTH):
+    """``node.create_subscription`` without default event handlers, for secondary inputs.
+
+    The main input of a node (``joint_states``, commands) keeps rclpy's default handlers, so
+    that a QoS mismatch there is logged by the node itself; low-rate side inputs (desired
+    velocities, references, task errors) rely on the publisher's side reporting it.
+    """
+    return node.create_subscription(msg_type, topic, callback, depth,
+                                    event_callbacks=_NO_SUBSCRIPTION_EVENTS)
 #: Environment variable choosing the executor: ``single`` (default) or ``events``.
 EXECUTOR_ENV = 'ROBOTICS2_EXECUTOR'
 
@@ -70,9 +99,14 @@ def run(node_factory: Callable, name: str, args=None) -> int:
     try:
         executor = make_executor()
         node = node_factory()
+        # Python runs signal handlers only between bytecodes, never inside rcl_wait; a
+        # periodic no-op timer makes every wait return within SPIN_SLICE.  (spin_once with a
+        # timeout would do the same, but rclpy builds a new rcl timer for it on every call,
+        # which costs the controller a tenth of its latency budget.)
+        node.create_timer(SPIN_SLICE, _wake_up)
         executor.add_node(node)
         while not stop and rclpy.ok():
-            executor.spin_once(timeout_sec=SPIN_SLICE)
+            executor.spin_once()
             if getattr(node, 'finished', False):
                 break
         code = getattr(node, 'exit_code', 0)
@@ -94,6 +128,10 @@ def run(node_factory: Callable, name: str, args=None) -> int:
             executor.shutdown()
         rclpy.try_shutdown()
     return code
+
+
+def _wake_up():
+    """Do nothing: the timer's only job is to end the executor's wait."""
 
 
 def main_for(node_class, name: str):

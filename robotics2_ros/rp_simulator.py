@@ -60,7 +60,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from robotics2_ros.node_params import ConfigurationError, declare_parameters, ParameterSpec
-from robotics2_ros.node_runtime import main_for, ThrottledLog
+from robotics2_ros.node_runtime import create_publisher, main_for, ThrottledLog
 from robotics2_ros.ros_conversions import diagnostic_status, float64_array, InputError, read_array
 from robotics2_ros.rp_dynamics import ConstraintDomainError, Q1_LIMIT, RPArm, RPArmParams
 from robotics2_ros.rp_integration import (
@@ -207,13 +207,12 @@ class RPSimulator(Node):
         self.diag_steps = 0
         self.diag_dropped = 0
 
-        self.pub_joints = self.create_publisher(JointState, 'joint_states', QOS_DEPTH)
-        self.pub_constraint = self.create_publisher(
-            Float64MultiArray, 'constraint_state', QOS_DEPTH)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', QOS_DEPTH)
+        self.pub_joints = create_publisher(self, JointState, 'joint_states')
+        self.pub_constraint = create_publisher(self, Float64MultiArray, 'constraint_state')
+        self.pub_diag = create_publisher(self, DiagnosticArray, '/diagnostics')
         self.pub_clock = None
         if p['publish_clock']:
-            self.pub_clock = self.create_publisher(ClockMessage, '/clock', QOS_DEPTH)
+            self.pub_clock = create_publisher(self, ClockMessage, '/clock')
         self.create_subscription(Float64MultiArray, 'effort_commands', self._on_command,
                                  QOS_DEPTH)
         self.create_service(Trigger, '~/reset', self._on_reset)

@@ -29,7 +29,8 @@ from std_msgs.msg import Float64, Float64MultiArray
 from robotics2_ros.closed_form_ik import ClosedFormTaskPrioritySolver
 from robotics2_ros.kinematics_node import arm_parameter_specs, check_arm_parameters
 from robotics2_ros.node_params import declare_parameters, ParameterSpec
-from robotics2_ros.node_runtime import main_for, ThrottledLog
+from robotics2_ros.node_runtime import (
+    create_publisher, create_side_subscription, main_for, ThrottledLog)
 from robotics2_ros.planar_arm import PlanarArm
 from robotics2_ros.ros_conversions import (
     diagnostic_status, float64_array, InputError, is_zero_stamp, JointStateReader, read_finite)
@@ -115,18 +116,15 @@ class TaskPriorityController(Node):
         self.last_scale = 1.0
         self.last_solution = None
 
-        self.pub_cmd = self.create_publisher(
-            Float64MultiArray, 'joint_velocity_commands', QOS_DEPTH)
-        self.pub_residuals = self.create_publisher(
-            Float64MultiArray, 'command_residuals', QOS_DEPTH)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', QOS_DEPTH)
+        self.pub_cmd = create_publisher(self, Float64MultiArray, 'joint_velocity_commands')
+        self.pub_residuals = create_publisher(self, Float64MultiArray, 'command_residuals')
+        self.pub_diag = create_publisher(self, DiagnosticArray, '/diagnostics')
         self.create_subscription(JointState, 'joint_states', self._on_joint_states, QOS_DEPTH)
-        self.create_subscription(TwistStamped, 'ee_velocity_desired', self._on_ee_velocity,
-                                 QOS_DEPTH)
-        self.create_subscription(Float64, 'second_link_height_rate_desired',
-                                 self._on_height_rate, QOS_DEPTH)
-        self.create_subscription(Float64MultiArray, 'task_errors', self._on_task_errors,
-                                 QOS_DEPTH)
+        create_side_subscription(self, TwistStamped, 'ee_velocity_desired',
+                                 self._on_ee_velocity)
+        create_side_subscription(self, Float64, 'second_link_height_rate_desired',
+                                 self._on_height_rate)
+        create_side_subscription(self, Float64MultiArray, 'task_errors', self._on_task_errors)
         self.watchdog = self.create_timer(1.0 / p['watchdog_rate_hz'], self._on_watchdog)
         self.diag_timer = self.create_timer(1.0 / p['diagnostics_rate_hz'],
                                             self._publish_diagnostics)
