@@ -7,6 +7,7 @@ the flag is set calls the node's ``on_shutdown()`` (publish zeros, close a bag) 
 context is still alive, then destroys the node and shuts rclpy down.  No traceback is printed.
 """
 
+import gc
 import os
 import signal
 import sys
@@ -105,8 +106,16 @@ def run(node_factory: Callable, name: str, args=None) -> int:
         # which costs the controller a tenth of its latency budget.)
         node.create_timer(SPIN_SLICE, _wake_up)
         executor.add_node(node)
+        # Everything built so far (modules, message classes, the node) lives until exit: move
+        # it out of the collector's reach, so that a full collection, triggered by the
+        # allocations of the callbacks, scans only what they made (no multi-ms pauses).
+        gc.collect()
+        gc.freeze()
+        # rclpy's EventsExecutor (C++) ignores the wake-up timer's return to Python: give it
+        # its own timeout, which costs it nothing.
+        slice_ = None if isinstance(executor, SingleThreadedExecutor) else SPIN_SLICE
         while not stop and rclpy.ok():
-            executor.spin_once()
+            executor.spin_once(timeout_sec=slice_)
             if getattr(node, 'finished', False):
                 break
         code = getattr(node, 'exit_code', 0)
