@@ -13,12 +13,13 @@ import os
 from pathlib import Path
 import platform
 import random
-import signal
 import statistics
 import subprocess
 import sys
 import time
 from typing import Callable, Optional, Sequence
+
+from robotics2_ros.processes import LoggedProcess
 
 BENCH = Path(__file__).resolve().parent
 REPO = BENCH.parent
@@ -148,32 +149,11 @@ def interleaved_timings(candidates: dict, repeats: int, warmup: int = 1) -> dict
 
 # Processes ----------------------------------------------------------------------------------
 
-class BenchProcess:
+class BenchProcess(LoggedProcess):
     """A process of the benchmark in its own process group, output to a log file."""
 
     def __init__(self, label: str, cmd: Sequence[str], log_path: Path):
-        self.label = label
-        self.cmd = [str(c) for c in cmd]
-        self.log_path = Path(log_path)
-        self._log = open(self.log_path, 'wb')
-        self.proc = subprocess.Popen(self.cmd, stdout=self._log, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL, start_new_session=True)
-        self.pid = self.proc.pid
-
-    def running(self) -> bool:
-        return self.proc.poll() is None
-
-    def stop(self, timeout: float = 10.0) -> int:
-        """Ctrl-C it; SIGKILL its group after ``timeout``; return the exit code."""
-        if self.running():
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(5)
-        self._log.close()
-        return self.proc.returncode
+        super().__init__(label, cmd, log_path)
 
     def log_tail(self, chars: int = 1500) -> str:
         return self.log_path.read_text(errors='replace')[-chars:]

@@ -29,8 +29,55 @@ def share_file(*parts: str, package: str = PACKAGE) -> Path:
     return Path(get_package_share_directory(package)).joinpath(*parts)
 
 
-class ManagedProcess:
-    """One executable in its own process group, output to a log file.
+class LoggedProcess:
+    """A command in its own process group, output to a log file.
+
+    Its own group: a Ctrl-C in the terminal reaches only the parent, which stops it in order.
+
+    Args:
+        label: name for messages.
+        cmd: the command line.
+        log_path: where stdout/stderr go (None: discarded).
+
+    """
+
+    def __init__(self, label: str, cmd: Sequence[str], log_path=None):
+        self.label = label
+        self.cmd = [str(c) for c in cmd]
+        self.log_path = Path(log_path) if log_path else None
+        self._log = open(self.log_path, 'wb') if self.log_path else subprocess.DEVNULL
+        self.proc = subprocess.Popen(self.cmd, stdout=self._log, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, start_new_session=True)
+        self.pid = self.proc.pid
+
+    def running(self) -> bool:
+        """Tell whether the process is still running."""
+        return self.proc.poll() is None
+
+    def wait(self, timeout: Optional[float] = None) -> int:
+        """Wait for exit; return the exit code (raises subprocess.TimeoutExpired)."""
+        return self.proc.wait(timeout)
+
+    def stop(self, timeout: float = 10.0) -> int:
+        """Ctrl-C (SIGINT) the process, SIGKILL its group after ``timeout``; return the code."""
+        if self.running():
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(5)
+        if self._log is not subprocess.DEVNULL and not self._log.closed:
+            self._log.close()
+        return self.proc.returncode
+
+    def log_text(self) -> str:
+        """Return what the process wrote so far."""
+        return self.log_path.read_text(errors='replace') if self.log_path else ''
+
+
+class ManagedProcess(LoggedProcess):
+    """One installed executable of the package (``ros2 run robotics2_ros <name>``).
 
     Args:
         name: executable name (``ros2 run robotics2_ros <name>``).
@@ -45,7 +92,6 @@ class ManagedProcess:
     def __init__(self, name: str, args: Sequence[str] = (), namespace: Optional[str] = None,
                  params_file=None, params: Optional[dict] = None, log_path=None):
         self.name = name
-        self.label = f'{namespace or ""}/{name}'.replace('//', '/')
         cmd = [str(executable(name)), *args]
         ros_args = []
         if namespace:
@@ -56,33 +102,4 @@ class ManagedProcess:
             ros_args += ['-p', f'{key}:={value}']
         if ros_args:
             cmd += ['--ros-args', *ros_args]
-        self.cmd = cmd
-        self.log_path = Path(log_path) if log_path else None
-        self._log = open(self.log_path, 'wb') if self.log_path else subprocess.DEVNULL
-        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL, start_new_session=True)
-
-    def running(self) -> bool:
-        """Tell whether the process is still running."""
-        return self.proc.poll() is None
-
-    def wait(self, timeout: Optional[float] = None) -> int:
-        """Wait for exit; return the exit code (raises subprocess.TimeoutExpired)."""
-        return self.proc.wait(timeout)
-
-    def stop(self, timeout: float = 10.0) -> int:
-        """Ctrl-C (SIGINT) the process, SIGKILL after ``timeout``; return the exit code."""
-        if self.running():
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(5)
-        if self._log is not subprocess.DEVNULL:
-            self._log.close()
-        return self.proc.returncode
-
-    def log_text(self) -> str:
-        """Return what the process wrote so far."""
-        return self.log_path.read_text(errors='replace') if self.log_path else ''
+        super().__init__(f'{namespace or ""}/{name}'.replace('//', '/'), cmd, log_path)
