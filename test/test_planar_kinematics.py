@@ -9,6 +9,8 @@ import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 
+from finite_differences import central_difference
+
 from robotics2_ros.planar_arm import (
     absolute_to_relative, check_convention, PlanarArm, relative_to_absolute,
     relative_to_absolute_map)
@@ -21,13 +23,7 @@ lengths = st.lists(st.floats(0.2, 2.0), min_size=2, max_size=6)
 
 def numerical_jacobian(f, q, h=1e-6):
     """Central finite differences of f at q, shape (dim f, len q)."""
-    q = np.asarray(q, dtype=float)
-    cols = []
-    for i in range(q.size):
-        dq = np.zeros_like(q)
-        dq[i] = h
-        cols.append((np.atleast_1d(f(q + dq)) - np.atleast_1d(f(q - dq))) / (2 * h))
-    return np.stack(cols, axis=-1)
+    return central_difference(lambda x: np.atleast_1d(f(x)), q, h)
 
 
 def seed_f1(q):

@@ -15,6 +15,8 @@ from hypothesis import strategies as st
 import numpy as np
 import pytest
 
+from finite_differences import central_difference
+
 from robotics2_ros.rp_dynamics import (
     ConstrainedDynamics,
     ConstraintDomainError,
@@ -94,13 +96,7 @@ def potential_energy_definition(params, q):
 
 def numerical_gradient(f, x, step=FD_STEP):
     """Central-difference gradient (or Jacobian, for vector f) of f at x."""
-    x = np.asarray(x, dtype=float)
-    columns = []
-    for i in range(x.size):
-        e = np.zeros_like(x)
-        e[i] = step
-        columns.append((np.asarray(f(x + e)) - np.asarray(f(x - e))) / (2.0 * step))
-    return np.stack(columns, axis=-1)
+    return central_difference(f, x, step)
 
 
 def numerical_hessian(f, x, step=1e-2):
