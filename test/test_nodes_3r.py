@@ -47,6 +47,20 @@ def joint_state(names, positions, stamp=None):
     return msg
 
 
+def moving_command(probe, timeout=10.0):
+    """Return the first non-zero joint velocity command since the last clear.
+
+    Until the controller has seen joint_states its watchdog sends zeros; one of those can
+    arrive before the answer to the state just published, and must not be taken for it.
+    """
+    def first():
+        return next((m for m in probe.received('joint_velocity_commands')
+                     if any(x != 0.0 for x in m.data)), None)
+    msg = probe.wait_for(first, timeout)
+    assert msg is not None, 'no non-zero command'
+    return np.array(msg.data)
+
+
 def test_kinematics_node_flags_margins_and_errors_at_seed_configurations(probe, suite):
     suite.start('kinematics_node', params_file=REPO / 'config/kinematics.yaml')
     for topic, kind in (('singularity_flags', UInt8MultiArray), ('task_errors',
@@ -148,7 +162,7 @@ def test_controller_command_equals_eq4_for_published_state_and_velocity(probe, s
         time.sleep(0.2)
         probe.clear()
         js.publish(joint_state(['joint1', 'joint2', 'joint3'], q))
-        cmd = np.array(probe.wait_for_messages('joint_velocity_commands')[0].data)
+        cmd = moving_command(probe)
         expected = eq4(q, v, ydot)
         if np.max(np.abs(expected)) <= 2.0:  # below joint_velocity_limit: unscaled
             np.testing.assert_allclose(cmd, expected, atol=1e-10)
@@ -268,7 +282,7 @@ def test_controller_method_and_saturation_changes_take_effect_at_once(probe, sui
     def command():
         probe.clear()
         js.publish(joint_state(['joint1', 'joint2', 'joint3'], q))
-        return np.array(probe.wait_for_messages('joint_velocity_commands')[0].data)
+        return moving_command(probe)
 
     j1 = seed_jacobians(q)[0]
     eq4_cmd = command()  # eq. (4) demands ~900 rad/s: scaled uniformly to the 2 rad/s limit
