@@ -25,7 +25,10 @@ task_priority_controller:
     feedback_gains: [0.0, 0.0, 0.0] # 1/s, on task_errors (ee.x, ee.y, height.y)
     joint_velocity_limit: 2.0       # rad/s
     saturation: uniform             # uniform | priority | clamp (not for sns: SNS is the saturation)
-    control_period: 0.1             # s, longest time a command may stay in force: position limits -> velocity bounds over it
+    command_lifetime: 0.1           # s, longest time the plant applies one command (its timeout): position limits -> velocity bounds over it
+    recover_into_limits: false      # true: drive a joint past a position limit back, even without a desired input
+    stale_input: halt               # halt (a stale input holds the whole command) | zero_task (its task only)
+    executor: events                # events | single_threaded
     command_timeout: 0.1            # s
     robust_threshold: 0.1           # m/rad
     watchdog_rate_hz: 20.0

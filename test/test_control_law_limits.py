@@ -41,7 +41,7 @@ def hand_box(q):
 def law(method, saturation='uniform'):
     return TaskPriorityControlLaw(STACK, ControlSettings(
         method=method, saturation=saturation, joint_velocity_limit=SPEED, joint_limits=LIMITS,
-        control_period=T))
+        command_lifetime=T))
 
 
 configurations = st.tuples(st.floats(-math.pi, math.pi), st.floats(LOW + 1e-3, HIGH - 1e-3),
@@ -84,21 +84,17 @@ def test_sns_stays_in_the_hand_box_and_keeps_the_primary_direction(q, v, ydot):
         np.testing.assert_allclose(command.qdot, full, atol=1e-9)
 
 
-def test_a_longer_measured_period_tightens_the_position_bound():
+def test_position_bounds_use_the_command_lifetime_whatever_the_control_step():
     q = np.array([0.2, HIGH - 0.01, -0.3])
     # Push joint 2 up through a link-2 angle task alone: the bound (max - q) / T decides.
     settings_ = ControlSettings(method='task_priority', saturation='clamp',
-                                joint_limits=LIMITS, control_period=T)
+                                joint_limits=LIMITS, command_lifetime=T)
     stack = TaskStack(ARM, [make_task(ARM, 'j2', 'orientation', 2)], 'relative')
     one = TaskPriorityControlLaw(stack, settings_)
-    fast = one.compute(q, [np.array([1.0])], [None])
-    slow = one.compute(q, [np.array([1.0])], [None], period=0.5)
-    # The orientation of link 2 is theta1 + theta2; its min-norm solution moves both joints.
-    assert fast.qdot[1] == pytest.approx(0.01 / T)
-    assert slow.qdot[1] == pytest.approx(0.01 / 0.5)
-    # A measured period shorter than control_period changes nothing.
-    assert one.compute(q, [np.array([1.0])], [None], period=0.01).qdot[1] == pytest.approx(
-        0.01 / T)
+    # The control step bounds accelerations only: the command may live T whatever it is.
+    for step in (None, 0.001, 0.5):
+        command = one.compute(q, [np.array([1.0])], [None], np.zeros(3), step)
+        assert command.qdot[1] == pytest.approx(0.01 / T)
 
 
 def test_a_joint_past_its_limit_is_only_brought_back():
@@ -135,7 +131,7 @@ def test_the_box_is_taken_where_the_plant_is_when_the_command_goes_out():
     velocity = np.array([0.0, 0.2, 0.0])
     stack = TaskStack(ARM, [make_task(ARM, 'j2', 'orientation', 2)], 'relative')
     one = TaskPriorityControlLaw(stack, ControlSettings(
-        method='task_priority', saturation='clamp', joint_limits=LIMITS, control_period=T))
+        method='task_priority', saturation='clamp', joint_limits=LIMITS, command_lifetime=T))
     fresh = one.compute(q, [np.array([5.0])], [None], velocity)
     aged = one.compute(q, [np.array([5.0])], [None], velocity, state_age=0.1)
     assert fresh.qdot[1] == pytest.approx(0.05 / T)

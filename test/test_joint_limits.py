@@ -1,4 +1,12 @@
-"""Joint limits to a joint-velocity box: each bound by hand, limits reached or passed."""
+"""Joint limits to a joint-velocity box: each bound by hand, and a simulated plant as oracle.
+
+The hand cases check each kind of limit at its own time step: position over the command's
+lifetime (with braking), acceleration over the control step.  The property tests drive a
+velocity-controlled plant that takes the box's extreme command every step (the most
+aggressive controller the box allows) and check what the limits promise on the trajectory
+itself: never past a position limit, never faster than the speed limit, never a larger change
+of velocity per step than a * step, including while braking down to a limit.
+"""
 
 import math
 
@@ -8,121 +16,133 @@ import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 
-from robotics2_ros.core.joint_limits import JointLimits, velocity_bounds
+from robotics2_ros.core.joint_limits import JointLimits
+from robotics2_ros.core.limits import JointLimitSet
+from robotics2_ros.core.limits.position import safe_speed
 
-T = 0.01  # s
+LIFE = 0.1  # s, command lifetime
+STEP = 0.01  # s, control step
 
 
 def full(lo=-1.0, hi=1.0, v=5.0, a=2.0):
     return JointLimits(True, lo, hi, True, v, True, a)
 
 
-def box(q, limits, period=T, **kw):
-    lower, upper = velocity_bounds(np.atleast_1d(q), limits, period, **kw)
-    return float(lower[0]), float(upper[0])
+def box(q, limits, lifetime=LIFE, velocity=None, step=None, recover=False, default=None):
+    lower, upper = JointLimitSet(limits, default, recover).box(
+        np.atleast_1d(np.asarray(q, float)), lifetime,
+        None if velocity is None else np.atleast_1d(np.asarray(velocity, float)), step)
+    return (float(lower[0]), float(upper[0])) if len(limits) == 1 else (lower, upper)
 
 
 def test_velocity_limit_and_default_speed_and_unbounded():
     limits = [JointLimits(has_velocity_limits=True, max_velocity=0.7), JointLimits()]
-    lower, upper = velocity_bounds([0.0, 0.0], limits, T)
+    lower, upper = box([0.0, 0.0], limits)
     assert lower.tolist() == [-0.7, -math.inf] and upper.tolist() == [0.7, math.inf]
-    lower, upper = velocity_bounds([0.0, 0.0], limits, T, default_max_velocity=2.0)
+    lower, upper = box([0.0, 0.0], limits, default=2.0)
     # The default applies only where the joint has no velocity limit of its own.
     assert lower.tolist() == [-0.7, -2.0] and upper.tolist() == [0.7, 2.0]
 
 
-def test_position_limits_over_one_period_by_hand():
+def test_position_limits_over_the_lifetime_by_hand():
     limits = [JointLimits(has_position_limits=True, min_position=-1.0, max_position=1.0)]
-    # q = 0.5: (1 - 0.5) / 0.01 = 50 rad/s up, (-1 - 0.5) / 0.01 = -150 rad/s down.
-    assert_allclose(box(0.5, limits), (-150.0, 50.0), rtol=1e-12)
-    # A bound beyond max_velocity is not the binding one.
-    assert box(0.5, [full(v=5.0, a=1e9)]) == (-5.0, 5.0)
+    # q = 0.5: (1 - 0.5) / 0.1 = 5 rad/s up, (-1 - 0.5) / 0.1 = -15 rad/s down.
+    assert_allclose(box(0.5, limits), (-15.0, 5.0), rtol=1e-12)
+    # The control step does not enter the position bound.
+    assert_allclose(box(0.5, limits, velocity=[0.0], step=1e-3), (-15.0, 5.0), rtol=1e-12)
 
 
-def test_braking_distance_by_hand():
-    # a = 2 rad/s^2, 0.25 rad to max: sqrt(2 * 2 * 0.25) = 1 rad/s; 1.75 rad to min:
-    # sqrt(2 * 2 * 1.75) = sqrt(7) rad/s.  One-period bounds (25, -175) and 5 rad/s do not bind.
+def test_held_for_the_lifetime_then_braked_the_joint_stops_at_the_limit():
+    # a = 2, room 0.25, tau 0.1: v tau + v^2 / (2 a) = 0.25 -> v^2 + 0.4 v - 1 = 0,
+    # v = -0.2 + sqrt(0.04 + 1) = 0.81980 rad/s; down, room 1.75: v^2 + 0.4 v - 7 = 0.
     lower, upper = box(0.75, [full(v=5.0, a=2.0)])
-    assert_allclose((lower, upper), (-math.sqrt(7.0), 1.0), rtol=1e-12)
-    # Without an acceleration limit there is no braking bound.
-    no_acc = JointLimits(True, -1.0, 1.0, True, 5.0)
-    assert box(0.75, [no_acc]) == (-5.0, 5.0)
+    assert_allclose(upper, -0.2 + math.sqrt(1.04), rtol=1e-12)
+    assert_allclose(lower, 0.2 - math.sqrt(7.04), rtol=1e-12)
+    # Without an acceleration limit it is room / tau.
+    assert_allclose(box(0.75, [JointLimits(True, -1.0, 1.0, True, 5.0)]), (-5.0, 2.5),
+                    rtol=1e-12)
 
 
-def test_acceleration_step_from_the_measured_velocity():
-    # |qdot_new - 0.3| <= 2 * 0.01 at mid-range, far from every other bound.
-    assert_allclose(box(0.0, [full(lo=-10, hi=10)], qdot=[0.3]), (0.28, 0.32), rtol=1e-12)
-    # Without qdot the acceleration limit only enters through braking.
+def test_safe_speed_is_room_over_lifetime_without_braking_and_braking_alone_without_lifetime():
+    assert_allclose(safe_speed(np.array([0.3]), 0.1, np.array([math.inf])), [3.0], rtol=1e-15)
+    assert_allclose(safe_speed(np.array([0.3]), 1e-12, np.array([2.0])), [math.sqrt(1.2)],
+                    rtol=1e-9)
+
+
+def test_acceleration_step_over_the_control_step_not_the_lifetime():
+    # |qdot_new - 0.3| <= 2 * 0.01 at mid-range: the step, not the lifetime (0.2 rad/s).
+    assert_allclose(box(0.0, [full(lo=-10, hi=10)], velocity=[0.3], step=STEP), (0.28, 0.32),
+                    rtol=1e-12)
+    assert_allclose(box(0.0, [full(lo=-10, hi=10)], velocity=[0.3], step=1e-3),
+                    (0.298, 0.302), rtol=1e-12)
+    # Without a velocity (or a step) the acceleration limit only enters through braking.
     assert box(0.0, [full(lo=-100, hi=100)]) == (-5.0, 5.0)
+    assert box(0.0, [full(lo=-100, hi=100)], velocity=[0.3]) == (-5.0, 5.0)
 
 
-def test_a_joint_at_its_limit_holds_or_moves_back():
-    # At max it may hold or move back, braking before min: -sqrt(2 * 2 * 2) rad/s.
-    assert_allclose(box(1.0, [full()]), (-math.sqrt(8.0), 0.0), rtol=1e-12)
-    assert_allclose(box(-1.0, [full()]), (0.0, math.sqrt(8.0)), rtol=1e-12)
-    assert box(1.0, [full(a=1e9)]) == (-5.0, 0.0)
+def test_at_its_limit_a_joint_holds_or_moves_back():
+    lower, upper = box(1.0, [full()])
+    # Room 2 rad to min: v^2 / 4 + 0.1 v = 2 -> v = 0.2 - sqrt(0.04 + 8).
+    assert upper == 0.0 and lower == pytest.approx(0.2 - math.sqrt(8.04), rel=1e-12)
+    lower, upper = box(-1.0, [full()])
+    assert lower == 0.0 and upper > 0.0
 
 
-def test_a_joint_past_its_limit_is_pushed_back_never_further_out():
-    # 0.02 rad past max: return within one period (-2 rad/s at least); at most 5 rad/s and
-    # the braking bound before min, -sqrt(2 * 2 * 2.02) rad/s.
-    assert_allclose(box(1.02, [full()]), (-math.sqrt(8.08), -2.0), rtol=1e-12)
-    assert_allclose(box(-1.02, [full()]), (2.0, math.sqrt(8.08)), rtol=1e-12)
-    # 0.2 rad past: returning in one period would take 20 rad/s > 5: back at full speed.
-    assert box(1.2, [full(a=1e9)]) == (-5.0, -5.0)
-    assert box(1.2, [JointLimits(True, -1.0, 1.0, True, 5.0)]) == (-5.0, -5.0)
-    # Moving outwards at 1 rad/s with a T = 0.02 rad/s: position wins over acceleration.
-    lower, upper = box(1.02, [full()], qdot=[1.0])
-    assert upper == lower
-    assert_allclose(upper, -2.0, rtol=1e-12)
+def test_past_its_limit_a_joint_is_not_pushed_back_unless_asked():
+    # 0.02 rad past max.  By default it may hold (0) or move back: no motion nobody asked for.
+    lower, upper = box(1.02, [full()])
+    assert upper == 0.0 and lower < 0.0
+    lower, upper = box(-1.02, [full()])
+    assert lower == 0.0 and upper > 0.0
+    # recover_into_limits: back within one lifetime, -0.02 / 0.1 = -0.2 rad/s at least.
+    lower, upper = box(1.02, [full()], recover=True)
+    assert_allclose(upper, -0.2, rtol=1e-12)
+    assert lower < upper
+    # 0.8 rad past: returning in one lifetime would take 8 rad/s > 5: back at full speed.
+    assert box(1.8, [full(a=1e9)], recover=True) == (-5.0, -5.0)
 
 
 def test_position_wins_when_the_joint_is_too_fast_to_brake():
-    # 0.1 rad before max at 1 rad/s: the braking bound is sqrt(2 * 2 * 0.1) = 0.632 rad/s, the
-    # acceleration step allows [0.98, 1.02]: the box is the braking bound alone.
-    lower, upper = box(0.9, [full()], qdot=[1.0])
-    assert_allclose((lower, upper), (math.sqrt(0.4), math.sqrt(0.4)), rtol=1e-12)
-
-
-def test_past_max_with_braking_towards_min_binding_returns_as_fast_as_that_allows():
-    # Range [0, 0.1], q = 0.3: returning within T asks -20 rad/s; braking before min allows
-    # -sqrt(2 * 2 * 0.3) = -1.095 rad/s, the velocity limit 5: the joint returns at -1.095.
-    lower, upper = box(0.3, [full(lo=0.0, hi=0.1)])
-    assert_allclose((lower, upper), (-math.sqrt(1.2), -math.sqrt(1.2)), rtol=1e-12)
+    # 0.1 rad before max at 1 rad/s: the safe speed is -0.2 + sqrt(0.04 + 0.4) = 0.4633, the
+    # acceleration step allows [0.98, 1.02]: the box is the safe speed alone.
+    lower, upper = box(0.9, [full()], velocity=[1.0], step=STEP)
+    assert_allclose((lower, upper), (-0.2 + math.sqrt(0.44),) * 2, rtol=1e-12)
 
 
 limit_sets = st.builds(
     lambda lo, width, v, a, flags: JointLimits(flags[0], lo, lo + width, flags[1], v,
                                                flags[2], a),
-    st.floats(-3.0, 3.0), st.floats(1e-3, 6.0), st.floats(1e-3, 10.0), st.floats(1e-3, 50.0),
+    st.floats(-3.0, 3.0), st.floats(1e-2, 6.0), st.floats(1e-2, 10.0), st.floats(1e-2, 50.0),
     st.tuples(st.booleans(), st.booleans(), st.booleans()))
 
 
-@given(st.lists(st.tuples(limit_sets, st.floats(-5.0, 5.0), st.floats(-10.0, 10.0)),
-                min_size=1, max_size=8),
-       st.floats(1e-4, 0.5), st.booleans())
-def test_bounds_are_ordered_safe_and_within_the_velocity_limit(joints, period, measured):
-    limits = [j[0] for j in joints]
-    q = np.array([j[1] for j in joints])
-    qdot = np.array([j[2] for j in joints]) if measured else None
-    lower, upper = velocity_bounds(q, limits, period, qdot=qdot)
-    assert np.all(lower <= upper)
-    for lim, qi, lo, hi in zip(limits, q, lower, upper):
-        if lim.has_velocity_limits:
-            assert -lim.max_velocity <= lo and hi <= lim.max_velocity
-        if not lim.has_position_limits:
-            continue
-        if qi >= lim.max_position:
-            assert hi <= 0.0
-        if qi <= lim.min_position:
-            assert lo >= 0.0
-        if lim.min_position <= qi <= lim.max_position:
-            # Inside the range, every command in the box ends the period inside it.
-            slack = 1e-12 * (1.0 + abs(qi))
-            assert qi + hi * period <= lim.max_position + slack
-            assert qi + lo * period >= lim.min_position - slack
-            if not measured:
-                assert lo <= 0.0 <= hi
+@given(limit_sets, st.floats(0.0, 1.0), st.sampled_from([1e-3, 1e-2]), st.booleans(),
+       st.booleans())
+def test_a_plant_driven_at_the_box_edge_keeps_every_limit(limits, where, step, up, fast):
+    """The most aggressive controller the box allows, in closed loop with the exact plant."""
+    lim = JointLimitSet([limits], default_max_velocity=3.0)
+    lo = limits.min_position if limits.has_position_limits else -2.0
+    hi = limits.max_position if limits.has_position_limits else 2.0
+    q = lo + where * (hi - lo)
+    speed = limits.max_velocity if limits.has_velocity_limits else 3.0
+    accel = limits.max_acceleration if limits.has_acceleration_limits else math.inf
+    # Start at rest, or already moving as fast as the box admits towards the target limit.
+    lower, upper = lim.box(np.array([q]), LIFE)
+    v = (upper[0] if up else lower[0]) if fast else 0.0
+    for _ in range(int(round(1.5 / step))):
+        lower, upper = lim.box(np.array([q]), LIFE, np.array([v]), step)
+        new = float(upper[0] if up else lower[0])
+        assert lower[0] <= upper[0]
+        assert abs(new) <= speed * (1 + 1e-12)
+        if math.isfinite(accel):
+            assert abs(new - v) <= accel * step * (1 + 1e-9) + 1e-12, (q, v, new)
+        # Held for a whole lifetime (the plant's timeout), it stays within the range.
+        if limits.has_position_limits:
+            assert lo - 1e-12 <= q + new * LIFE <= hi + 1e-12
+        v = new
+        q += v * step
+        if limits.has_position_limits:
+            assert lo - 1e-12 <= q <= hi + 1e-12
 
 
 @pytest.mark.parametrize('kwargs, field', [
@@ -144,15 +164,17 @@ def test_invalid_limits_name_the_field(kwargs, field):
 def test_values_behind_a_false_flag_are_ignored():
     lim = JointLimits(min_position=2.0, max_position=1.0, max_velocity=-1.0,
                       max_acceleration=0.0)
-    assert box(0.0, [lim]) == (-math.inf, math.inf)
+    assert box(0.0, [lim], velocity=[0.5], step=STEP) == (-math.inf, math.inf)
 
 
-def test_wrong_lengths_and_periods_are_refused():
+def test_wrong_lengths_and_time_steps_are_refused():
     with pytest.raises(ValueError, match='joint limits'):
-        velocity_bounds([0.0, 0.0], [full()], T)
-    with pytest.raises(ValueError, match='qdot'):
-        velocity_bounds([0.0], [full()], T, qdot=[0.0, 1.0])
-    with pytest.raises(ValueError, match='period'):
-        velocity_bounds([0.0], [full()], 0.0)
+        box([0.0, 0.0], [full()])
+    with pytest.raises(ValueError, match='velocity'):
+        JointLimitSet([full()]).box(np.zeros(1), LIFE, np.zeros(2), STEP)
+    with pytest.raises(ValueError, match='lifetime'):
+        box(0.0, [full()], lifetime=0.0)
+    with pytest.raises(ValueError, match='step'):
+        box(0.0, [full()], velocity=[0.0], step=0.0)
     with pytest.raises(ValueError, match='default_max_velocity'):
-        velocity_bounds([0.0], [full()], T, default_max_velocity=-1.0)
+        JointLimitSet([full()], default_max_velocity=-1.0)

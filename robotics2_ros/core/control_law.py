@@ -19,13 +19,13 @@ The law, level k of the stack (highest priority first):
 
 The bound on qdot is a box per joint: |qdot_i| <= ``joint_velocity_limit`` without joint limits;
 with ``joint_limits`` (ros2_control's fields, in the stack's joint coordinates) the box of
-``robotics2_ros.core.joint_limits.velocity_bounds`` for the next control period: velocity,
-position reached over the period, braking distance, acceleration.  ``sns`` solves inside that
-box (saturation in the null space: a lower level never disturbs a higher one, a level that
-cannot be met is scaled); the other methods solve first and then saturate once: ``uniform``
-scales the whole command into the box (direction kept), ``priority`` shrinks the lowest levels
-first, ``clamp`` clips each joint on its own (what a joint-level limiter does: the task is
-left, not slowed).
+``robotics2_ros.core.limits.JointLimitSet.box`` for the next command: velocity, position
+over the command's lifetime (braking-consistent), acceleration over the control step.
+``sns`` solves inside that box (saturation in the null space: a lower level never disturbs a
+higher one, a level that cannot be met is scaled); the other methods solve first and then
+saturate once: ``uniform`` scales the whole command into the box (direction kept),
+``priority`` shrinks the lowest levels first, ``clamp`` clips each joint on its own (what a
+joint-level limiter does: the task is left, not slowed).
 
 It is total: whatever finite or non-finite numbers arrive, it returns a finite command within
 ``joint_velocity_limit`` and says why when that command is not the law's answer.  A task
@@ -42,7 +42,8 @@ from typing import Optional, Sequence
 import numpy as np
 
 from robotics2_ros.core.closed_form_ik import ClosedFormTaskPrioritySolver
-from robotics2_ros.core.joint_limits import JointLimits, velocity_bounds
+from robotics2_ros.core.joint_limits import JointLimits
+from robotics2_ros.core.limits import JointLimitSet
 from robotics2_ros.core.sns import SaturationInNullSpaceSolver
 from robotics2_ros.core.tasks import TaskStack
 from robotics2_ros.core.velocity_ik import (
@@ -73,9 +74,12 @@ class ControlSettings:
         joint_limits: one ``JointLimits`` per joint (stack order), or empty: only
             ``joint_velocity_limit``.  A joint's own velocity limit replaces
             ``joint_velocity_limit`` for it.
-        control_period: the time [s] a command may stay in force, the shortest the law
-            assumes (see ``compute``): position limits are turned into velocity bounds over
-            it.  0.1 s, a plant's usual command timeout: a command cannot outlive it.
+        command_lifetime: the longest time [s] the plant applies one command before it
+            drops it (its command timeout): position limits are turned into velocity bounds
+            over it, so a command held that long cannot carry a joint past its limit.
+        recover_into_limits: a joint past a position limit is sent back into its range
+            (True), or may only hold still or move back (False: no motion starts that no
+            desired input asked for).
 
     """
 
@@ -85,7 +89,8 @@ class ControlSettings:
     feedback_gains: tuple = ()
     robust_threshold: float = 0.1
     joint_limits: tuple = ()
-    control_period: float = 0.1
+    command_lifetime: float = 0.1
+    recover_into_limits: bool = False
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -93,7 +98,7 @@ class ControlSettings:
         if self.saturation not in SATURATIONS:
             raise ValueError(f'saturation {self.saturation!r} is not one of '
                              f'{", ".join(SATURATIONS)}')
-        for name in ('joint_velocity_limit', 'robust_threshold', 'control_period'):
+        for name in ('joint_velocity_limit', 'robust_threshold', 'command_lifetime'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f'{name} = {value!r} must be finite and > 0')
@@ -176,6 +181,9 @@ class TaskPriorityControlLaw:
                              'joints')
         limit = settings.joint_velocity_limit
         self._lower, self._upper = np.full(n, -limit), np.full(n, limit)
+        self._limits = (JointLimitSet(settings.joint_limits, limit,
+                                      settings.recover_into_limits)
+                        if settings.joint_limits else None)
         self.solver = _make_solver(settings, stack)
         # Exactly the recursive class (robust is one too): it can skip checks done here.
         self._prechecked = isinstance(self.solver, RecursiveTaskPrioritySolver)
@@ -189,9 +197,29 @@ class TaskPriorityControlLaw:
         return ControlCommand(np.zeros(self._n), self._zeros, (0.0,) * len(self._zeros),
                               HELD, message, None, tuple(jacobians))
 
+    def hold(self, q: np.ndarray, message: str, velocity: Optional[np.ndarray] = None,
+             step: Optional[float] = None, state_age: float = 0.0) -> ControlCommand:
+        """Status ``HELD``: the joint velocities nearest to zero that the limits allow.
+
+        Zero, unless an acceleration limit forbids stopping within one control step (then
+        each joint brakes at its limit) or a joint is past a position limit with
+        ``recover_into_limits`` (then it goes on returning).  No task is served.
+        Arguments as ``compute``'s.
+        """
+        if self._limits is None:
+            return self.held(message)
+        try:
+            lower, upper = self._box(np.asarray(q, float), velocity, step, state_age)
+        except ValueError as err:
+            return self.held(f'{message}; joint limits refused the state: {err}')
+        qdot = np.minimum(np.maximum(0.0, lower), upper)
+        if not np.isfinite(qdot).all():
+            return self.held(message)
+        return ControlCommand(qdot, self._zeros, (0.0,) * len(self._zeros), HELD, message)
+
     def compute(self, q: np.ndarray, desired: Sequence[Optional[np.ndarray]],
                 errors: Sequence[Optional[np.ndarray]], velocity: Optional[np.ndarray] = None,
-                period: Optional[float] = None, state_age: float = 0.0) -> ControlCommand:
+                step: Optional[float] = None, state_age: float = 0.0) -> ControlCommand:
         """Return the command for configuration ``q`` (see the module docstring).
 
         Args:
@@ -199,11 +227,11 @@ class TaskPriorityControlLaw:
             desired: per level, the desired task velocity (shape (m_k,)) or None (zero).
             errors: per level, the task error reference - actual (shape (m_k,)) or None (no
                 feedback on that level).
-            velocity: measured joint velocities [rad/s] (shape (n,)) or None: with
-                acceleration limits, the bound |qdot - velocity| <= a T uses it.
-            period: how long [s] this command will be in force, if the caller measured it;
-                the law uses the larger of it and ``control_period`` (a longer period gives
-                tighter position bounds: the safe side).
+            velocity: the joint velocities [rad/s] the plant runs at (shape (n,)): the
+                measured ones, or the last command sent; None: no acceleration-step bound.
+            step: the control step [s], the time until the plant takes the next command
+                (the plant's period): with acceleration limits, |qdot - velocity| <= a step.
+                Position limits use ``command_lifetime`` instead, whatever the step.
             state_age: how old [s] ``q`` is when the command goes out (the joint_states
                 stamp's age).  With joint limits and ``velocity``, the box is taken at the
                 position the plant has reached meanwhile, q + velocity * state_age: a
@@ -234,7 +262,7 @@ class TaskPriorityControlLaw:
                 velocities.append(x)
             method = self.settings.method
             try:
-                lower, upper = self._box(q, velocity, period, state_age)
+                lower, upper = self._box(q, velocity, step, state_age)
                 if method == 'sns':
                     solution = self.solver.solve(jacobians, velocities, lower, upper)
                 elif self._prechecked:
@@ -266,18 +294,15 @@ class TaskPriorityControlLaw:
         return ControlCommand(bounded, tuple(velocities), tuple(scales), status, '', solution,
                               tuple(jacobians))
 
-    def _box(self, q, velocity, period, state_age=0.0):
+    def _box(self, q, velocity, step, state_age=0.0):
         """Lower and upper joint-velocity bounds [rad/s] for this command."""
-        limits = self.settings.joint_limits
-        if not limits:
+        if self._limits is None:
             return self._lower, self._upper
         if velocity is not None and state_age > 0.0 and math.isfinite(state_age):
             q = q + np.asarray(velocity, float) * state_age
-        horizon = self.settings.control_period
-        if period is not None and math.isfinite(period) and period > horizon:
-            horizon = period
-        return velocity_bounds(q, limits, horizon, velocity,
-                               self.settings.joint_velocity_limit)
+        if step is not None and not (math.isfinite(step) and step > 0.0):
+            step = None
+        return self._limits.box(q, self.settings.command_lifetime, velocity, step)
 
     def _saturate(self, solution: VelocitySolution, lower, upper):
         """Return (qdot, per-level scales): the solution saturated once into the box."""

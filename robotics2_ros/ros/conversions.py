@@ -127,6 +127,14 @@ def is_zero_stamp(stamp: Time) -> bool:
     return stamp.sec == 0 and stamp.nanosec == 0
 
 
+def stamp_ns(header) -> Optional[int]:
+    """Return a header's stamp in nanoseconds, None for the unset (0, 0) stamp."""
+    stamp = header.stamp
+    if stamp.sec == 0 and stamp.nanosec == 0:
+        return None
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
 def diagnostic_status(name: str, hardware_id: str, level: bytes, message: str,
                       values: dict) -> DiagnosticStatus:
     """DiagnosticStatus with key/values rendered as strings (numbers with %g)."""

@@ -8,7 +8,6 @@ context is still alive, then destroys the node and shuts rclpy down.  No traceba
 """
 
 import gc
-import os
 import signal
 import sys
 import time
@@ -20,7 +19,7 @@ from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from robotics2_ros.ros.parameters import ConfigurationError
+from robotics2_ros.ros.parameters import ConfigurationError, ParameterSpec
 
 #: Longest time a stop request waits before the spin loop notices it [s].
 SPIN_SLICE = 0.05
@@ -53,23 +52,24 @@ def create_side_subscription(node, msg_type, topic: str, callback, depth: int = 
     return node.create_subscription(msg_type, topic, callback, depth)
 
 
-#: Environment variable choosing the executor: ``single`` (default) or ``events``.
-EXECUTOR_ENV = 'ROBOTICS2_EXECUTOR'
+#: The executors a node can spin on (the ``executor`` parameter).
+EXECUTORS = ('events', 'single_threaded')
+#: Every node of the suite declares it: read once, before spinning.
+EXECUTOR_PARAMETER = ParameterSpec(
+    'executor', 'events',
+    "rclpy executor: events (rclpy's EventsExecutor: callbacks in arrival order, the lowest "
+    "latency and no drops at 1 kHz, see bench/README.md) or single_threaded (rclpy's "
+    'SingleThreadedExecutor: serves ready entities in creation order, timers first)',
+    choices=EXECUTORS, read_only=True)
 
 
-def make_executor():
-    """Return the executor named by $ROBOTICS2_EXECUTOR.
-
-    ``single`` (default): rclpy's SingleThreadedExecutor.  ``events``: rclpy's experimental
-    C++ EventsExecutor (Jazzy), which costs less per message, most of all on nodes with many
-    entities (parameter services, timers); see bench/README.md.
-    """
-    choice = os.environ.get(EXECUTOR_ENV, 'single')
+def make_executor(choice: str = 'events'):
+    """Return a new executor of kind ``choice`` (one of ``EXECUTORS``)."""
     if choice == 'events':
         from rclpy.experimental import EventsExecutor
         return EventsExecutor()
-    if choice != 'single':
-        raise ConfigurationError(f'{EXECUTOR_ENV} = {choice!r} is not one of single, events')
+    if choice != 'single_threaded':
+        raise ConfigurationError(f'executor = {choice!r} is not one of {", ".join(EXECUTORS)}')
     return SingleThreadedExecutor()
 
 
@@ -106,8 +106,8 @@ def run(node_factory: Callable, name: str, args=None) -> int:
     code = 0
     executor = None
     try:
-        executor = make_executor()
         node = node_factory()
+        executor = make_executor(_executor_choice(node))
         # Python runs signal handlers only between bytecodes, never inside rcl_wait; a
         # periodic no-op timer makes every wait return within SPIN_SLICE.  (spin_once with a
         # timeout would do the same, but rclpy builds a new rcl timer for it on every call,
@@ -145,6 +145,13 @@ def run(node_factory: Callable, name: str, args=None) -> int:
             executor.shutdown()
         rclpy.try_shutdown()
     return code
+
+
+def _executor_choice(node) -> str:
+    """Return the node's ``executor`` parameter, 'events' for a node that does not declare it."""
+    if node.has_parameter('executor'):
+        return node.get_parameter('executor').value
+    return 'events'
 
 
 def _wake_up():
