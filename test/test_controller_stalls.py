@@ -1,11 +1,17 @@
-"""task_priority_controller after a stall of its own process (issue 13, "the controller's stalls").
+"""task_priority_controller after a stall of its own process, with stamped inputs.
 
 A controller descheduled on a loaded machine wakes up with joint_states and desired velocities
-queued; rclpy's executor then serves the overdue watchdog timer first, and the subscriptions
-in creation order.  The stall is made exact here with SIGSTOP / SIGCONT while a probe keeps
-streaming joint_states (200 Hz) and fresh desired velocities (50 Hz): no command between the
-first and the last answer may be zero (the watchdog must not speak while joint_states are
-queued, and the queued desired velocities must not be taken for stale ones).
+queued.  The stall is made exact here with SIGSTOP / SIGCONT while a probe keeps streaming
+stamped joint_states (200 Hz, as a plant stamps them) and stamped desired velocities (50 Hz).
+Every command must be a hold (exactly zero) or serve both tasks exactly: a command that serves
+one task and drops the other is the defect the freshness rule exists to prevent.  Holds may
+follow a stall, for the backlog only: the queues keep the last 10 messages of each topic, so
+the newest queued joint_states can be read before the desired velocities published with it,
+and until those are read the state is newer than the desired velocity by more than
+command_timeout (by their stamps): that answer is a hold.  Motion must resume after each
+stall, and the holds of one stall must not outlast its backlog (10 joint_states, and the
+answers until the 10 queued twists are read, one per four joint_states: 50 answers).  Oracle:
+the exercise's Jacobians written out by hand (arm3r_oracles), in absolute link angles.
 """
 
 import signal
@@ -13,21 +19,34 @@ import threading
 import time
 
 from geometry_msgs.msg import TwistStamped
+import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
+
+from arm3r_oracles import jacobians
 
 pytestmark = pytest.mark.integration
 COMMANDS = 'joint_velocity_commands'
 STALL = 0.4  # s: four times command_timeout, eight watchdog periods
 STALLS = 3
+#: Holds one stall may cause at most (see the module docstring).
+BACKLOG = 50
+Q = [0.2, 0.9, -0.6]  # relative joint angles (the default convention)
+V, YDOT = (0.05, 0.03), 0.01
 
 
 def is_zero(msg):
     return not any(msg.data)
 
 
-def test_no_zero_command_after_a_stall_while_inputs_keep_arriving(probe, suite):
+def task_velocities(qdot_relative):
+    j1, j2 = jacobians(np.cumsum(Q))
+    rates = np.cumsum(qdot_relative)  # absolute link-angle rates
+    return j1 @ rates, j2 @ rates
+
+
+def test_after_a_stall_every_command_serves_both_tasks_or_holds_for_the_backlog(probe, suite):
     proc = suite.start('task_priority_controller')  # command_timeout 0.1 s, watchdog 20 Hz
     probe.subscribe(COMMANDS, Float64MultiArray, depth=10000)
     js = probe.publisher('joint_states', JointState)
@@ -37,16 +56,20 @@ def test_no_zero_command_after_a_stall_while_inputs_keep_arriving(probe, suite):
         probe.wait_for_subscribers(pub)
     running = threading.Event()
     running.set()
+    clock = probe.node.get_clock()
 
     def stream():
-        state = JointState(name=['joint1', 'joint2', 'joint3'], position=[0.2, 0.9, -0.6])
-        twist = TwistStamped()  # zero stamp: freshness by receipt time
-        twist.twist.linear.x, twist.twist.linear.y = 0.05, 0.03
+        state = JointState(name=['joint1', 'joint2', 'joint3'], position=Q)
+        twist = TwistStamped()
+        twist.twist.linear.x, twist.twist.linear.y = V
         tick = 0
         while running.is_set():
+            now = clock.now().to_msg()
             if tick % 4 == 0:
+                twist.header.stamp = now
                 vel.publish(twist)
-                rate.publish(Float64(data=0.01))
+                rate.publish(Float64(data=YDOT))
+            state.header.stamp = now
             js.publish(state)
             tick += 1
             time.sleep(0.005)
@@ -71,6 +94,18 @@ def test_no_zero_command_after_a_stall_while_inputs_keep_arriving(probe, suite):
         proc.send_signal(signal.SIGCONT)
     msgs = probe.received(COMMANDS)
     answers = [i for i, m in enumerate(msgs) if not is_zero(m)]
-    zeros = [i for i in range(answers[0], answers[-1]) if is_zero(msgs[i])]
-    assert not zeros, (f'{len(zeros)} zero command(s) among {len(msgs)} while joint_states and '
-                       f'desired velocities kept arriving, at {zeros}')
+    # Runs of holds between two answers: each stall may cause one, no longer than its backlog.
+    runs, run = [], 0
+    for i in range(answers[0], answers[-1] + 1):
+        if is_zero(msgs[i]):
+            run += 1
+        elif run:
+            runs.append(run)
+            run = 0
+    assert len(runs) <= STALLS and all(r <= BACKLOG for r in runs), (
+        f'holds between answers in runs of {runs} among {len(msgs)} commands: more than the '
+        f'{STALLS} stalls and their backlog of at most {BACKLOG} answers explain')
+    for i in answers:
+        ee, height = task_velocities(np.array(msgs[i].data))
+        np.testing.assert_allclose(ee, V, atol=1e-9, err_msg=f'command {i}: ee task')
+        np.testing.assert_allclose(height, [YDOT], atol=1e-9, err_msg=f'command {i}: height')

@@ -19,7 +19,8 @@ from std_srvs.srv import Trigger
 from robotics2_ros.core.robot_models import planar_arm_urdf
 from robotics2_ros.ros.arm_parameters import arm_geometry_specs, check_arm_geometry
 from robotics2_ros.ros.parameters import declare_parameters, ParameterSpec
-from robotics2_ros.ros.runtime import create_publisher, main_for, ThrottledLog
+from robotics2_ros.ros.runtime import (
+    create_publisher, EXECUTOR_PARAMETER, main_for, ThrottledLog)
 from robotics2_ros.ros.conversions import InputError, read_array
 from robotics2_ros.ros.visualization import publish_robot_description
 
@@ -33,6 +34,7 @@ PARAMETERS = arm_geometry_specs() + [
     # The exercise's absolute link angles (0.2, 0.9, -0.6) in the default relative convention.
     ParameterSpec('initial_positions', [0.2, 0.7, -1.5],
                   'start (and ~/reset) configuration in joint_convention', unit='rad'),
+    EXECUTOR_PARAMETER,
 ]
 
 

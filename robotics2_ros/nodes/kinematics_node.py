@@ -43,7 +43,7 @@ from robotics2_ros.ros.conversions import (
     diagnostic_status, float64_array, InputError, JointStateReader, read_finite, uint8_array)
 from robotics2_ros.ros.parameters import declare_parameters, ParameterSpec
 from robotics2_ros.ros.runtime import (
-    create_publisher, create_side_subscription, main_for, ThrottledLog)
+    create_publisher, create_side_subscription, EXECUTOR_PARAMETER, main_for, ThrottledLog)
 from robotics2_ros.ros.stack_parameters import (
     build_stack, check_stack, documented_specs, stack_parameter_specs, task_topics)
 from robotics2_ros.ros.task_errors import task_errors_message
@@ -70,7 +70,7 @@ OWN_PARAMETERS = [
                   low=0.0, low_open=True, high=100.0),
     ParameterSpec('frame_id', 'base_link',
                   'frame of ee_position and markers (the arm base frame)'),
-] + marker_specs()
+] + marker_specs() + [EXECUTOR_PARAMETER]
 #: The table for the default stack (README, docs); the node builds its own from ``tasks``.
 PARAMETERS = documented_specs(OWN_PARAMETERS, ('reference',), with_limits=False)
 

@@ -37,6 +37,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped
+import numpy as np
 from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -59,6 +60,9 @@ from robotics2_ros.ros.task_errors import TaskErrorReader
 from robotics2_ros.ros.topic_types import wrong_type_publishers
 
 QOS_DEPTH = 10
+#: Control step [s] assumed before two joint_states told the plant's period (1 kHz: the
+#: smallest velocity change an acceleration limit allows at the rates the suite runs at).
+FIRST_STEP = 1e-3
 #: Topics this node subscribes or publishes: no task's desired_topic may take one of them.
 OWN_TOPICS = ('joint_states', 'task_errors', 'joint_velocity_commands', 'command_residuals')
 
@@ -296,14 +300,8 @@ class TaskPriorityController(Node):
         stale = tuple(n for n in verdict.stale
                       if n != 'task_errors' or any(self.law.settings.feedback_gains))
         self.stale = stale
-        reference, state_age = velocity, self._state_age(state_ns, now_ns)
-        if reference is None:
-            # No measured velocity: the last command is what the plant runs at, until the
-            # plant drops it.
-            sent_at, last = self.last_sent
-            lifetime = self.params['command_lifetime']
-            reference = last if mono - sent_at <= lifetime else None
-            step = min(mono - sent_at, lifetime) if reference is not None else None
+        reference, step = self._acceleration_reference(mono, velocity, step)
+        state_age = self._state_age(state_ns, now_ns)
         if stale and self.freshness.halts:
             command = self.law.hold(q, f'holding: stale input {verdict.describe()}',
                                     reference, step, state_age)
@@ -326,6 +324,22 @@ class TaskPriorityController(Node):
             self.pub_residuals.publish(float64_array(
                 command.residuals() + tuple(command.level_scales), self.residual_labels))
 
+    def _acceleration_reference(self, mono, velocity, step):
+        """Return the velocity [rad/s] an acceleration limit counts from, and its step [s].
+
+        The last command, while the plant may still apply it (younger than
+        command_lifetime): that is what the plant runs at next, and bounding the change
+        between successive commands bounds what the plant sees, however the answers bunch.
+        The step is the plant's period, or the time since that command when shorter (two
+        answers within one period share it).  Otherwise the measured velocity, over the
+        plant's period.  Before the period is known, ``FIRST_STEP``: the smallest change.
+        """
+        step = FIRST_STEP if step is None else step
+        sent_at, last = self.last_sent
+        if last is not None and mono - sent_at <= self.params['command_lifetime']:
+            return last, max(min(step, mono - sent_at), 1e-6)
+        return velocity, step
+
     def _state_age(self, state_ns, now_ns) -> float:
         """Age [s] of a joint_states stamp on this node's clock, within [0, timeout].
 
@@ -345,8 +359,18 @@ class TaskPriorityController(Node):
         if not self.watchdog_active and self.last_joint_states > -math.inf:
             self.log.warn('joint_states stopped: commanding zero velocity')
         self.watchdog_active = True
-        self.last_sent = (now, None)
-        self.pub_cmd.publish(float64_array(self.zero))
+        # With acceleration limits, brake the last command at them rather than jump to zero.
+        sent_at, last = self.last_sent
+        qdot = self.zero
+        if last is not None and self.law.settings.joint_limits:
+            accel = np.array([lim.max_acceleration if lim.has_acceleration_limits else math.inf
+                              for lim in self.law.settings.joint_limits])
+            room = np.maximum(np.abs(last) - accel * (now - sent_at), 0.0)
+            qdot = np.sign(last) * np.where(np.isfinite(room), room, 0.0)
+            if not qdot.any():
+                qdot = self.zero
+        self.last_sent = (now, None if qdot is self.zero else qdot)
+        self.pub_cmd.publish(float64_array(qdot))
 
     def _discount_stall(self, now):
         """Age nothing received before a stall of this process by the stall's length.

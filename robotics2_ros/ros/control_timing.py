@@ -3,7 +3,8 @@
 * ``ControlStep`` estimates the plant's period from the joint_states it answers: the time until
   the plant takes the next command, which is the step of an acceleration limit.  The median of
   the last intervals, by header stamp (the plant's clock) or by receipt when unstamped, so one
-  late or bunched message (a loaded machine, a queue drained after a stall) moves it little.
+  late or bunched message (a loaded machine, a queue drained after a stall) moves it little;
+  the shortest interval until a few are known.
 * ``StallClock`` tells how late a periodic timer ran: a timer that runs late means this
   process did not run (descheduled, stopped, a slow callback), and whatever was received
   before should not age by that time.
@@ -17,6 +18,8 @@ from typing import Optional
 
 #: Intervals the control step is the median of.
 STEP_WINDOW = 15
+#: Intervals needed before the median is used (the shortest one before).
+MEDIAN_FROM = 5
 
 
 class ControlStep:
@@ -47,6 +50,11 @@ class ControlStep:
         if not self._intervals:
             return None
         ordered = sorted(self._intervals)
+        # Few intervals may all be jittered long (the first timer ticks of a plant): the
+        # shortest then, the safe side for an acceleration step; the median once it means
+        # something.
+        if len(ordered) < MEDIAN_FROM:
+            return ordered[0]
         return ordered[len(ordered) // 2]
 
 
