@@ -181,3 +181,30 @@ def test_showcase_runs_from_the_install():
     assert result.returncode == 0, result.stderr
     assert 'algorithmic_singular=1, algorithmic_case=1' in result.stdout
     assert 'algorithmic_singular=1, algorithmic_case=2' in result.stdout
+
+
+def _bare_shell_env(home):
+    """A shell that never sourced scripts/env.sh: the system PATH only, no venv, no ament."""
+    return {'PATH': '/usr/bin:/bin', 'HOME': str(home)}
+
+
+def test_ros2run_sources_env_sh_itself_in_a_shell_that_did_not(tmp_path):
+    result = subprocess.run([str(REPO / 'scripts/ros2run'), 'robotics2_ros', 'showcase'],
+                            capture_output=True, text=True, timeout=120,
+                            env=_bare_shell_env(tmp_path))
+    assert result.returncode == 0, result.stderr
+    assert 'ModuleNotFoundError' not in result.stderr
+    assert 'sourcing' in result.stderr and 'env.sh' in result.stderr, result.stderr
+    assert 'algorithmic_singular=1, algorithmic_case=1' in result.stdout
+
+
+def test_ros2run_in_a_checkout_that_is_not_built_says_to_run_setup(tmp_path):
+    (tmp_path / 'scripts').mkdir()
+    copy = tmp_path / 'scripts/ros2run'
+    copy.write_bytes((REPO / 'scripts/ros2run').read_bytes())
+    copy.chmod(0o755)
+    result = subprocess.run([str(copy), 'robotics2_ros', 'showcase'], capture_output=True,
+                            text=True, timeout=60, env=_bare_shell_env(tmp_path))
+    assert result.returncode != 0
+    assert 'Traceback' not in result.stderr, result.stderr
+    assert 'scripts/setup.sh' in result.stderr and 'not built' in result.stderr, result.stderr
