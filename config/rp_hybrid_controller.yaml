@@ -14,7 +14,11 @@ rp_hybrid_controller:
     # Law (settable at run time).
     velocity_gain: 20.0         # kd [1/s] on v_d - ydot
     position_gain: 100.0        # kp [1/s^2] on y_r - y, with a fresh line_position_reference
-    force_integral_gain: 20.0   # ki [1/s] on lambda_d - lambda measured; 0 = feed-forward
+    # ki [1/s], 0 = feed-forward: integrates the model's force error delta_m = lambda measured
+    # (constraint_state) - the model's lambda for the measured state and the effort applied
+    # there, e_I <- e_I + ki dt (-delta_m - e_I); not lambda_d - lambda measured, which winds
+    # up on late measurements and stalls (docs/hybrid-control.md, "Force feedback").
+    force_integral_gain: 20.0
     force_integral_limit: 20.0  # [N] bound on the integral correction
     effort_limits: [20.0, 50.0] # max |tau1| [N m], |f2| [N]; clamped and reported
     command_timeout: 0.1        # [s] older inputs count as absent (v_d, lambda_d -> 0)

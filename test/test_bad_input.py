@@ -285,6 +285,8 @@ STARTUP_ERRORS = [
     ('kinematics_node', ['-p', 'joint_convention:=dh'], 'joint_convention'),
     ('arm_simulator', ['-p', 'initial_positions:=[0.0]'], 'initial_positions'),
     ('arm_simulator', ['-p', 'rate_hz:=0.0'], 'rate_hz'),
+    ('command_watchdog', ['-p', 'command_timeout:=0.0'], 'command_timeout'),
+    ('command_watchdog', ['-p', 'num_joints:=-1'], 'num_joints'),
 ]
 
 
@@ -306,7 +308,7 @@ def test_invalid_parameters_at_startup_exit_2_naming_the_parameter(tmp_path, nam
 def test_every_node_shuts_down_cleanly_on_sigterm_and_sigint(tmp_path):
     import signal
     for name, args in (('kinematics_node', ()), ('task_priority_controller', ()),
-                       ('arm_simulator', ()), ('rp_simulator', ()),
+                       ('arm_simulator', ()), ('rp_simulator', ()), ('command_watchdog', ()),
                        ('scenario', ('soak', '--wait', '60'))):
         for sig in (signal.SIGINT, signal.SIGTERM):
             log = tmp_path / f'{name}-{sig}.log'

@@ -159,3 +159,54 @@ def test_launch_file_records_each_launch_into_a_new_folder(monkeypatch, tmp_path
         assert (bag.parent / 'run.json').is_file()
     nodes, _ = _launched_nodes(module)
     assert 'record' not in {n.kwargs['executable'] for n in nodes}
+
+
+GUIDE = (REPO / 'docs/ros2-control.md').read_text()
+
+
+def _config(name):
+    return yaml.safe_load((REPO / 'config' / name).read_text())
+
+
+def test_ros2_control_guide_shows_the_shipped_file_and_its_joints_are_the_controllers():
+    shipped = _config('ros2_control_velocity.yaml')
+    blocks = re.findall(r'```yaml\n(.*?)```', GUIDE, re.S)
+    assert yaml.safe_load(blocks[0]) == shipped, 'the guide and the shipped file differ'
+    manager = shipped['controller_manager']['ros__parameters']
+    assert isinstance(manager['update_rate'], int)  # controller_manager declares an integer
+    assert manager['joint_state_broadcaster']['type'] == \
+        'joint_state_broadcaster/JointStateBroadcaster'
+    assert manager['velocity_controller']['type'] == \
+        'velocity_controllers/JointGroupVelocityController'
+    controller = _config('task_priority_controller.yaml')['task_priority_controller']
+    assert shipped['velocity_controller']['ros__parameters']['joints'] == \
+        controller['ros__parameters']['joint_names']
+    # The relay's timeout plus one controller-manager update fits in the command's lifetime.
+    relay = _config('command_watchdog.yaml')['command_watchdog']['ros__parameters']
+    lifetime = relay['command_timeout'] + 1.0 / manager['update_rate']
+    assert lifetime < controller['ros__parameters']['control_period']
+    assert relay['num_joints'] == len(controller['ros__parameters']['joint_names'])
+
+
+def test_ros2_control_guide_states_the_task_defaults_as_the_code_forms_them():
+    from robotics2_ros.ros.stack_parameters import task_specs
+    n = 5
+    defaults = {s.name: s.default for s in task_specs(['ee', 'height', 'tip'], n,
+                                                      ('desired', 'reference'))}
+    table = GUIDE.split('| task | `<task>.type`')[1].split('\n\n')[0]
+    rows = [[c.strip() for c in line.strip('|').split('|')]
+            for line in table.splitlines()[2:]]
+    assert len(rows) == 3, rows
+    for (task, kind, link, desired, reference), name in zip(rows, ('ee', 'height', 'tip')):
+        def code(text, name=name):
+            return re.sub(r'`', '', text).replace('<task>', name)
+        assert code(task).endswith(name), (name, task)
+        assert code(desired) == defaults[f'{name}.desired_topic'], (name, desired)
+        assert code(reference) == defaults[f'{name}.reference_topic'], (name, reference)
+        if defaults[f'{name}.type']:
+            assert code(kind) == defaults[f'{name}.type'], (name, kind)
+        else:
+            assert 'required' in kind, (name, kind)
+        assert (defaults[f'{name}.link'] == n) == link.startswith('n '), (name, link)
+        if not link.startswith('n '):
+            assert code(link) == str(defaults[f'{name}.link']), (name, link)

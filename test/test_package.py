@@ -184,7 +184,7 @@ def test_showcase_runs_from_the_install():
 
 
 def _bare_shell_env(home):
-    """A shell that never sourced scripts/env.sh: the system PATH only, no venv, no ament."""
+    """Return the environment of a shell that never sourced scripts/env.sh (system PATH)."""
     return {'PATH': '/usr/bin:/bin', 'HOME': str(home)}
 
 
