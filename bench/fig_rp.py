@@ -19,11 +19,11 @@ import yaml
 
 from common import (at_least, Figure, interleaved_timings, Measure, paired_spread,
                     Ratio, ratio_of_medians, REPO)
-from robotics2_ros.core.scenario_format import load_scenario
 from robotics2_ros.core.rp_dynamics import RPArm, RPArmParams
 from robotics2_ros.core.rp_integration import (
     consistent_initial_state, DEFAULT_BAUMGARTE_ALPHA, DEFAULT_BAUMGARTE_BETA, RPIntegrator,
     Stabilization)
+from robotics2_ros.tools.scenario_format import load_scenario
 
 #: Mass [kg] of the massless-in-principle carriage that carries the slot point along y.
 CARRIAGE_MASS = 1e-6

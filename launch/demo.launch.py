@@ -21,9 +21,9 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch_ros.actions import Node
 
-from robotics2_ros.core.scenario_format import load_scenario
 from robotics2_ros.tools.processes import dds_overrides
 from robotics2_ros.tools.scenario import resolve_scenario_path
+from robotics2_ros.tools.scenario_format import load_scenario
 from robotics2_ros.tools.suite import (
     new_output_folder, record_arguments, run_parameters, suite_processes, write_run_parameters)
 

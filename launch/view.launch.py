@@ -22,11 +22,11 @@ from launch.launch_description_sources import PythonLaunchDescriptionSource
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from robotics2_ros.core.robot_models import planar_arm_urdf, rp_arm_urdf
-from robotics2_ros.core.scenario_format import load_scenario
 from robotics2_ros.nodes import rp_simulator
+from robotics2_ros.ros.urdf_generator import planar_arm_urdf, rp_arm_urdf
 from robotics2_ros.tools.processes import dds_overrides
 from robotics2_ros.tools.scenario import resolve_scenario_path
+from robotics2_ros.tools.scenario_format import load_scenario
 from robotics2_ros.tools.suite import node_parameters, suite_processes
 
 PACKAGE = 'robotics2_ros'

@@ -4,7 +4,7 @@
     python scripts/generate_urdf.py          # rewrite the files
     python scripts/generate_urdf.py --check  # exit 1 if a file differs from the generator
 
-The generator is ``robotics2_ros.core.robot_models``; the defaults are the nodes' parameter
+The generator is ``robotics2_ros.ros.urdf_generator``; the defaults are the nodes' parameter
 tables, so the installed files describe the arms the nodes run with unconfigured.
 """
 
@@ -14,7 +14,7 @@ import sys
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from robotics2_ros.core.robot_models import planar_arm_urdf, rp_arm_urdf  # noqa: E402
+from robotics2_ros.ros.urdf_generator import planar_arm_urdf, rp_arm_urdf  # noqa: E402
 from robotics2_ros.nodes import arm_simulator, rp_simulator  # noqa: E402
 
 

@@ -96,7 +96,7 @@ def _node_settings(node):
 
 def _demo_processes(tmp_path):
     """Return what the demo starts, (name, args, namespace, config, params), from ``_start``."""
-    from robotics2_ros.core.scenario_format import load_scenario
+    from robotics2_ros.tools.scenario_format import load_scenario
     from robotics2_ros.tools.demo import Demo, parse_args
 
     class Started(Exception):

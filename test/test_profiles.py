@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from robotics2_ros.core.scenario_format import load_scenario, parse_scenario, ScenarioError
+from robotics2_ros.tools.scenario_format import load_scenario, parse_scenario, ScenarioError
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 

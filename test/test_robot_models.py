@@ -17,8 +17,8 @@ import pytest
 
 from executables import executable_path, REPO
 from robotics2_ros.core.planar_arm import PlanarArm, relative_to_absolute
-from robotics2_ros.core.robot_models import planar_arm_urdf, rp_arm_urdf
 from robotics2_ros.core.rp_dynamics import RPArm, RPArmParams
+from robotics2_ros.ros.urdf_generator import planar_arm_urdf, rp_arm_urdf
 
 finite = dict(allow_nan=False, allow_infinity=False)
 SETTINGS = settings(max_examples=40, deadline=None)

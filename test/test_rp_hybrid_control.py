@@ -15,9 +15,9 @@ import pytest
 from executables import REPO
 from robotics2_ros.core.rp_dynamics import RPArm, RPArmParams
 from robotics2_ros.core.rp_hybrid_control import (
-    HELD, HybridForceMotionLaw, HybridSettings, ideal_effort, line_coordinates,
-    mismatch_study, OK, SATURATED, study_table)
+    HELD, HybridForceMotionLaw, HybridSettings, ideal_effort, line_coordinates, OK, SATURATED)
 from robotics2_ros.core.rp_integration import consistent_initial_state, RPIntegrator
+from robotics2_ros.tools.hybrid_mismatch_study import mismatch_study, study_table
 
 PARAMS = RPArmParams(0.5, 0.2, 2.0, 0.3, 1.0)
 WIDE = HybridSettings(effort_limits=(1e9, 1e9), force_integral_gain=0.0)

@@ -16,11 +16,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from robotics2_ros.core.robot_models import planar_arm_urdf
 from robotics2_ros.ros.arm_parameters import arm_geometry_specs, check_arm_geometry
 from robotics2_ros.ros.parameters import declare_parameters, ParameterSpec
 from robotics2_ros.ros.runtime import create_publisher, main_for, ThrottledLog
 from robotics2_ros.ros.conversions import InputError, read_array
+from robotics2_ros.ros.urdf_generator import planar_arm_urdf
 from robotics2_ros.ros.visualization import publish_robot_description
 
 QOS_DEPTH = 10

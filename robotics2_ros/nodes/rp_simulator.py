@@ -64,7 +64,7 @@ from visualization_msgs.msg import MarkerArray
 from robotics2_ros.ros.parameters import ConfigurationError, declare_parameters, ParameterSpec
 from robotics2_ros.ros.runtime import create_publisher, main_for, ThrottledLog
 from robotics2_ros.ros.conversions import diagnostic_status, float64_array, InputError, read_array
-from robotics2_ros.core.robot_models import rp_arm_urdf
+from robotics2_ros.ros.urdf_generator import rp_arm_urdf
 from robotics2_ros.core.rp_dynamics import ConstraintDomainError, Q1_LIMIT, RPArm
 from robotics2_ros.ros.rp_parameters import build_model, RP_JOINT_NAMES, rp_model_specs
 from robotics2_ros.ros.visualization import (

@@ -34,12 +34,12 @@ from rclpy.utilities import remove_ros_args
 from std_msgs.msg import Float64MultiArray, String, UInt8MultiArray
 from std_srvs.srv import Trigger
 
-from robotics2_ros.core.scenario_format import load_scenario, ScenarioError
 from robotics2_ros.tools import limits_demo
 from robotics2_ros.tools.demo_summary import summarize
 from robotics2_ros.tools.processes import dds_environment, ManagedProcess, share_file
 from robotics2_ros.tools.cli import positive_float
 from robotics2_ros.tools.scenario import ProfilePublisher, resolve_scenario_path
+from robotics2_ros.tools.scenario_format import load_scenario, ScenarioError
 from robotics2_ros.tools.suite import (
     ArmGeometry, initial_positions, new_output_folder, NS_3R, NS_RP, record_arguments,
     RUN_FILE, run_parameters, simulator_convention, suite_processes, write_run_parameters)

@@ -29,7 +29,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from robotics2_ros.ros.parameters import ConfigurationError
 from robotics2_ros.ros.runtime import run
-from robotics2_ros.core.scenario_format import load_scenario, ScenarioError
+from robotics2_ros.tools.scenario_format import load_scenario, ScenarioError
 from robotics2_ros.ros.conversions import float64_array
 from robotics2_ros.tools.cli import positive_float
 
