@@ -17,6 +17,7 @@ import statistics
 import subprocess
 import sys
 import time
+import traceback
 from typing import Callable, Optional, Sequence
 
 from robotics2_ros.tools.processes import LoggedProcess
@@ -87,6 +88,25 @@ class Figure:
     notes: list = field(default_factory=list)
     seconds: float = 0.0
     error: str = ''
+
+
+def guarded(number, title, fn, *args, **kwargs):
+    """Run one figure; a failure becomes a figure that says what went wrong."""
+    start = time.monotonic()
+    print(f'[bench] figure {number}: {title} ...', flush=True)
+    try:
+        fig = fn(*args, **kwargs)
+    except Exception as err:  # one broken figure must not lose the others
+        traceback.print_exc()
+        fig = Figure(number, title, '', error=f'{type(err).__name__}: {err}')
+    fig.seconds = fig.seconds or time.monotonic() - start
+    for ratio in fig.ratios:
+        if ratio.target:
+            verdict = {True: 'met', False: 'MISSED', None: '?'}[ratio.met]
+            print(f'[bench]   {ratio.label}: {ratio.value:.4g} {ratio.unit} '
+                  f'(target {ratio.target}: {verdict})', flush=True)
+    print(f'[bench]   done in {fig.seconds:.0f} s', flush=True)
+    return fig
 
 
 def at_least(value: float, target: float) -> Optional[bool]:

@@ -40,9 +40,8 @@ import time
 
 import numpy as np
 
-from common import (at_least, at_most, Figure, interleaved_timings, machine_info, Measure,
-                    paired_spread, ratio_of_medians, Ratio, render, REPO)
-from run import guarded
+from common import (at_least, at_most, Figure, guarded, interleaved_timings, machine_info,
+                    Measure, paired_spread, ratio_of_medians, Ratio, render, REPO)
 from robotics2_ros.core.planar_arm import PlanarArm
 
 RECURSIVE_TARGET = 2.0      # baseline / recursive, at least

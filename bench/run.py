@@ -21,7 +21,7 @@ import tempfile
 import time
 import traceback
 
-from common import Figure, isolate_dds, machine_info, render
+from common import Figure, guarded, isolate_dds, machine_info, render
 
 BENCH = Path(__file__).resolve().parent
 FIGURES = (1, 2, 3, 4, 5, 6, 7, 8, 9, 10)
@@ -45,25 +45,6 @@ def parse_args(argv):
     if not set(options.only) <= set(FIGURES):
         parser.error(f'--only takes figure numbers among {FIGURES}')
     return options
-
-
-def guarded(number, title, fn, *args, **kwargs):
-    """Run one figure; a failure becomes a figure that says what went wrong."""
-    start = time.monotonic()
-    print(f'[bench] figure {number}: {title} ...', flush=True)
-    try:
-        fig = fn(*args, **kwargs)
-    except Exception as err:  # one broken figure must not lose the others
-        traceback.print_exc()
-        fig = Figure(number, title, '', error=f'{type(err).__name__}: {err}')
-    fig.seconds = fig.seconds or time.monotonic() - start
-    for ratio in fig.ratios:
-        if ratio.target:
-            verdict = {True: 'met', False: 'MISSED', None: '?'}[ratio.met]
-            print(f'[bench]   {ratio.label}: {ratio.value:.4g} {ratio.unit} '
-                  f'(target {ratio.target}: {verdict})', flush=True)
-    print(f'[bench]   done in {fig.seconds:.0f} s', flush=True)
-    return fig
 
 
 def ros_figures(options, log_dir, figures, profile_out):

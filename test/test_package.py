@@ -155,6 +155,42 @@ def test_no_module_under_core_imports_ros_or_another_layer():
         assert imported_top_level(path) & ROS_PACKAGES == set(), path
 
 
+#: What the core may import besides the standard library: numpy, and itself.
+CORE_THIRD_PARTY = {'numpy', 'robotics2_ros'}
+#: Standard-library modules of file and text formats: a core module importing one reads or
+#: writes a format (a scenario file, URDF), which belongs to ros/ or tools/, not to the math.
+FORMAT_MODULES = {'yaml', 'json', 'xml', 'csv', 'pathlib', 'io', 'html', 'tomllib'}
+
+
+def test_core_is_math_numpy_and_the_standard_library_without_file_formats():
+    for path in _modules('core'):
+        used = imported_top_level(path)
+        third_party = used - set(sys.stdlib_module_names)
+        assert third_party <= CORE_THIRD_PARTY, f'{path.relative_to(REPO)}: {third_party}'
+        assert used & FORMAT_MODULES == set(), (
+            f'{path.relative_to(REPO)} reads or writes a format: {used & FORMAT_MODULES}')
+
+
+def test_bench_modules_import_one_another_without_a_cycle():
+    # The driver (run.py) imports the figures; a figure importing the driver (or another
+    # figure importing back) is a cycle: what both need belongs in bench/common.py.
+    bench = REPO / 'bench'
+    names = {p.stem for p in bench.glob('*.py')}
+    graph = {p.stem: imported_top_level(p) & names for p in bench.glob('*.py')}
+    assert graph['run'] >= {'fig_stack', 'common'}, graph['run']   # the walk sees the driver
+
+    def cycle_from(node, path):
+        if node in path:
+            return path[path.index(node):] + [node]
+        for nxt in sorted(graph[node]):
+            found = cycle_from(nxt, path + [node])
+            if found:
+                return found
+        return None
+    cycles = [c for c in (cycle_from(n, []) for n in sorted(graph)) if c]
+    assert cycles == [], f'bench import cycles: {cycles}'
+
+
 def test_importing_the_whole_core_loads_no_ros_module():
     modules = [f'robotics2_ros.core.{p.stem}' for p in _modules('core') if p.stem != '__init__']
     code = ('import importlib, sys\n'

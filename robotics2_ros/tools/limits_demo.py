@@ -18,6 +18,8 @@ from geometry_msgs.msg import TwistStamped
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
+from robotics2_ros.core.planar_arm import PlanarArm, relative_to_absolute
+
 NS_LIMITS = '/limits'
 LIMITED_JOINT = 'joint2'
 LIMIT = 0.9                      # rad, upper position limit of joint2 (relative angle)
@@ -112,10 +114,13 @@ class LimitResult:
 
 
 def tip_positions(theta: np.ndarray, lengths: Sequence[float] = LINK_LENGTHS) -> np.ndarray:
-    """End-effector positions [m], shape (k, 2), from relative joint angles (k, n)."""
-    q = np.cumsum(theta, axis=1)
-    lengths = np.asarray(lengths)
-    return np.stack(((lengths * np.cos(q)).sum(axis=1), (lengths * np.sin(q)).sum(axis=1)), 1)
+    """End-effector positions [m], shape (k, 2), base frame, from relative joint angles (k, n).
+
+    The core's arm model, the one the controllers run, so the table grades the arm they drive.
+    """
+    arm = PlanarArm(tuple(lengths))
+    return np.array([arm.link_tip_positions(q)[-1]
+                     for q in relative_to_absolute(np.atleast_2d(theta))]).reshape(-1, 2)
 
 
 def analyse(samples) -> LimitResult:
