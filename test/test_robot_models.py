@@ -2,14 +2,19 @@
 
 The installed files and generated strings for other parameters are loaded with
 ``pinocchio.buildModelFromXML``: the 3R frames must sit where the core's forward kinematics
-puts the link tips for the URDF's (relative) joint angles, and the RP mass matrix from CRBA
-must equal the core's B(q), at random states, to 1e-9 m and 1e-12.
+puts the link tips for the URDF's (relative) joint angles; the RP mass matrix from CRBA must
+equal the core's B(q), and the generalized gravity and the inverse dynamics (RNEA) of the URDF
+under a gravity (gx, gy) the core's closed-form g(q) and B qdd + c + g, at random states, to
+1e-9 m and 1e-12 (relative).  CRBA sees the link-1 centre of mass only through m1 d_c1^2, so
+a sign error in its position passes it; g1 = -(m1 d_c1 + m2 (q2 - d))(gy cos q1 - gx sin q1)
+is linear in d_c1 and catches it.  The 3R URDF carries no inertias (the exercise is
+kinematic), so it has no dynamics to compare.
 """
 
 import subprocess
 import sys
 
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 import numpy as np
 import pinocchio as pin
@@ -24,6 +29,7 @@ finite = dict(allow_nan=False, allow_infinity=False)
 SETTINGS = settings(max_examples=40, deadline=None)
 POSITION_TOLERANCE = 1e-9   # m
 INERTIA_TOLERANCE = 1e-12
+DYNAMICS_TOLERANCE = 1e-12  # relative to the largest term
 #: The nodes' default parameters (arm_simulator, rp_simulator), written out here.
 DEFAULT_LINKS = (1.0, 1.0, 1.0)
 DEFAULT_RP = RPArmParams(0.5, 0.2, 2.0, 0.3, 1.0)
@@ -132,10 +138,67 @@ def rp_params(draw):
         link2_com_offset=draw(st.floats(-0.5, 1.0, **finite)),
         line_x=draw(st.floats(0.2, 2.0, **finite)),
         link1_mass=draw(st.floats(0.0, 5.0, **finite)),
-        link1_com_distance=draw(st.floats(-0.5, 0.5, **finite)))
+        link1_com_distance=draw(st.floats(-0.5, 0.5, **finite)),
+        gravity=(draw(st.floats(-10.0, 10.0, **finite)), draw(st.floats(-10.0, 10.0, **finite))))
 
 
 @given(rp_params(), st.floats(-1.3, 1.3, **finite), st.floats(0.05, 3.0, **finite))
 @SETTINGS
 def test_rp_mass_matrix_for_other_parameters(params, q1, q2):
     assert_rp_inertia(rp_arm_urdf(params), params, [q1, q2])
+
+
+def urdf_model_under_gravity(urdf, gravity):
+    """Pinocchio model of ``urdf`` with gravity ``(gx, gy)`` [m/s^2] in the base plane.
+
+    A URDF has no gravity: whoever simulates it sets one, as Pinocchio does here.
+    """
+    model = pin.buildModelFromXML(urdf)
+    model.gravity = pin.Motion(np.array([gravity[0], gravity[1], 0.0]), np.zeros(3))
+    return model
+
+
+def assert_close_to_scale(actual, expected):
+    scale = max(1.0, float(np.max(np.abs(expected))))
+    np.testing.assert_allclose(actual, expected, rtol=DYNAMICS_TOLERANCE,
+                               atol=DYNAMICS_TOLERANCE * scale)
+
+
+def assert_rp_gravity_and_inverse_dynamics(urdf, params, q, qdot, qdd):
+    model = urdf_model_under_gravity(urdf, params.gravity)
+    data = model.createData()
+    arm = RPArm(params)
+    q, qdot, qdd = (np.asarray(v, dtype=float) for v in (q, qdot, qdd))
+    gravity = pin.computeGeneralizedGravity(model, data, q)
+    assert_close_to_scale(gravity, arm.gravity_vector(q))
+    # The same at rest through RNEA, then with motion: B qdd + c + g of the core.
+    assert_close_to_scale(pin.rnea(model, data, q, np.zeros(2), np.zeros(2)),
+                          arm.gravity_vector(q))
+    assert_close_to_scale(pin.rnea(model, data, q, qdot, qdd),
+                          arm.inertia_matrix(q) @ qdd + arm.coriolis_centrifugal(q, qdot)
+                          + arm.gravity_vector(q))
+
+
+states = dict(q1=st.floats(-1.3, 1.3, **finite), q2=st.floats(0.05, 3.0, **finite),
+              rates=st.lists(st.floats(-3.0, 3.0, **finite), min_size=4, max_size=4))
+
+
+@given(gravity=st.tuples(st.floats(-10.0, 10.0, **finite), st.floats(-10.0, 10.0, **finite)),
+       **states)
+@SETTINGS
+def test_installed_rp_gravity_and_inverse_dynamics_are_the_cores(gravity, q1, q2, rates):
+    params = RPArmParams(DEFAULT_RP.link1_inertia, DEFAULT_RP.link2_inertia,
+                         DEFAULT_RP.link2_mass, DEFAULT_RP.link2_com_offset,
+                         DEFAULT_RP.line_x, gravity=gravity)
+    assert_rp_gravity_and_inverse_dynamics(installed('rp_arm.urdf'), params, [q1, q2],
+                                           rates[:2], rates[2:])
+
+
+@given(params=rp_params(), **states)
+# Link 1 off its axis, under a gravity with both components: the case CRBA cannot tell.
+@example(params=RPArmParams(0.3, 0.05, 3.5, -0.2, 0.8, link1_mass=1.2, link1_com_distance=0.1,
+                            gravity=(-3.0, -9.81)), q1=0.4, q2=1.1, rates=[0.5, -0.3, 1.0, 2.0])
+@SETTINGS
+def test_rp_gravity_and_inverse_dynamics_for_other_parameters(params, q1, q2, rates):
+    assert_rp_gravity_and_inverse_dynamics(rp_arm_urdf(params), params, [q1, q2], rates[:2],
+                                           rates[2:])
