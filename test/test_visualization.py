@@ -3,6 +3,11 @@
 A subscriber that joins late gets ``robot_description`` (transient local) and Pinocchio
 loads it: the model matches the node's (non-default) parameters.  The markers' points are
 compared with the forward kinematics written out here, at 1e-9 m, for the stamp they carry.
+The RP arm's force arrow starts at the end-effector and ends at ``ee + 0.05 m/N * (lambda, 0)``
+(README, ``markers``), with lambda the force of the line on the end-effector along +x0
+(docs/hybrid-control.md: pressing is lambda < 0): lambda = -F exactly for an arm at rest
+pushed into the line by a Cartesian force (F, 0), and the core's multiplier at the drawn state
+for an arm in motion.
 """
 
 import math
@@ -20,6 +25,8 @@ from robotics2_ros.core.rp_dynamics import RPArm, RPArmParams
 
 pytestmark = pytest.mark.integration
 TOLERANCE = 1e-9   # m
+#: Arrow length per newton of the line's force [m/N], as the README's markers row says.
+FORCE_ARROW_SCALE = 0.05
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 LINKS = (0.5, 1.2, 0.8)
@@ -159,6 +166,8 @@ def test_rp_markers_are_the_arm_the_line_and_the_force_with_the_state_stamp(prob
     arrays = probe.received('markers')
     matched = 0
     k = RP['line_x']
+    core = RPArm(RPArmParams(**RP))
+    forces = []
     for array in arrays:
         key = stamp_key(array.markers[0].header.stamp)
         assert all(stamp_key(m.header.stamp) == key for m in array.markers)
@@ -176,6 +185,59 @@ def test_rp_markers_are_the_arm_the_line_and_the_force_with_the_state_stamp(prob
         assert arrow.type == Marker.ARROW
         start, end = xy(arrow.points)
         np.testing.assert_allclose(start, ee, rtol=0, atol=TOLERANCE)
-        assert end[1] == start[1], 'the line pushes along x only (normal to x = k)'
+        # The multiplier of the constrained dynamics at the drawn state under the applied
+        # effort (the core's, itself checked against a KKT solve and Pinocchio).
+        lam = core.acceleration(q1, q2, *state.velocity, *state.effort)[2]
+        np.testing.assert_allclose(end - start, (FORCE_ARROW_SCALE * lam, 0.0), rtol=0,
+                                   atol=TOLERANCE)
+        forces.append(lam)
         assert abs(ee[0] - k) < 1e-6, 'the drawn end-effector is on the line'
     assert matched >= 20
+    # Moving along the line, the arm needs a force from it (about 0.04 N here): the arrows
+    # are far longer than the tolerance, so their length and sign are checked.
+    assert FORCE_ARROW_SCALE * max(abs(f) for f in forces) > 1e3 * TOLERANCE, forces
+
+
+def _markers_at_effort(probe, effort_pub, effort, count=10, timeout=10.0):
+    """Push with ``effort`` [tau1 N m, f2 N] until ``count`` markers show it applied.
+
+    Returns (joint_states, markers) pairs with one stamp, for the states whose effort (what
+    the plant applied) is ``effort``.
+    """
+    pairs = []
+    deadline = time.monotonic() + timeout
+    while len(pairs) < count and time.monotonic() < deadline:
+        effort_pub.publish(Float64MultiArray(data=[float(v) for v in effort]))
+        time.sleep(0.02)
+        states = {stamp_key(m.header.stamp): m for m in probe.received('joint_states')
+                  if np.array_equal(m.effort, effort)}
+        pairs = [(states[key], array) for array in probe.received('markers')
+                 if (key := stamp_key(array.markers[0].header.stamp)) in states]
+    assert len(pairs) >= count, f'only {len(pairs)} markers drawn under effort {effort}'
+    return pairs
+
+
+def test_rp_force_arrow_is_the_force_of_the_line_from_the_end_effector(probe, suite):
+    # At rest on the line, an effort u = A(q)^T F is the Cartesian force (F, 0) on the
+    # end-effector (A = dh/dq is the x row of its Jacobian): the line answers lambda = -F and
+    # nothing moves (B qdd = A^T (F + lambda), A qdd = 0).
+    q1 = 0.3
+    k = RP['line_x']
+    suite.start('rp_simulator', params=dict(RP, initial_q1=q1, initial_q1_rate=0.0,
+                                            markers_rate_hz=1000.0))
+    probe.subscribe('joint_states', JointState, depth=1000)
+    probe.subscribe('markers', MarkerArray, depth=1000)
+    effort_pub = probe.publisher('effort_commands', Float64MultiArray)
+    probe.wait_for_subscribers(effort_pub)
+    q2 = k / math.cos(q1)
+    ee = np.array([k, q2 * math.sin(q1)])
+    for push in (8.0, -4.0):    # into the line (the line pushes back towards -x), then pulling
+        probe.clear()
+        effort = [push * -q2 * math.sin(q1), push * math.cos(q1)]
+        for state, array in _markers_at_effort(probe, effort_pub, effort):
+            # The premise of lambda = -F: the arm stays at rest where it started.
+            np.testing.assert_allclose(state.velocity, 0.0, rtol=0, atol=1e-9)
+            start, end = xy(array.markers[3].points)
+            np.testing.assert_allclose(start, ee, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(end, ee + FORCE_ARROW_SCALE * np.array([-push, 0.0]),
+                                       rtol=0, atol=1e-7, err_msg=f'pushing with {push} N')
