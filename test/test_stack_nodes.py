@@ -5,6 +5,7 @@ map), the recursive task-priority formula from ``numpy.linalg.pinv`` and the aug
 Jacobians, and the joint limits themselves.
 """
 
+import itertools
 import time
 
 from geometry_msgs.msg import PointStamped, TwistStamped
@@ -177,19 +178,75 @@ def test_kinematics_node_reports_the_stack_with_task_labels_and_level_flags(
     np.testing.assert_allclose(margins.data, oracle, atol=1e-9)
 
 
+def exercise_command(theta, v, ydot):
+    """Eq. (4) of the unit-link 3R arm in relative angles: tip position, then link-2 height."""
+    q = np.cumsum(theta)
+    tip = np.vstack((-np.sin(q), np.cos(q)))
+    height = np.array([[np.cos(q[0]), np.cos(q[1]), 0.0]])
+    to_relative = np.tril(np.ones((3, 3)))
+    return direct_recursive([tip @ to_relative, height @ to_relative], [v, np.array([ydot])])
+
+
 def test_strict_joint_names_refuses_joint_states_with_other_joints(probe, suite):
     suite.start('task_priority_controller', params={'strict_joint_names': True,
-                                                    'watchdog_rate_hz': 0.01})
+                                                    'watchdog_rate_hz': 0.01,
+                                                    'command_timeout': 5.0})
     probe.subscribe('joint_velocity_commands', Float64MultiArray)
     js = probe.publisher('joint_states', JointState)
-    probe.wait_for_subscribers(js)
-    js.publish(joint_state(['joint1', 'joint2', 'joint3', 'gripper'], [0.2, 0.9, -0.6, 0.0]))
+    vel = probe.publisher('ee_velocity_desired', TwistStamped)
+    rate = probe.publisher('second_link_height_rate_desired', Float64)
+    for pub in (js, vel, rate):
+        probe.wait_for_subscribers(pub)
+    v, ydot = np.array([0.1, -0.05]), 0.04
+
+    def desire():
+        twist = TwistStamped()
+        twist.header.stamp = probe.node.get_clock().now().to_msg()
+        twist.twist.linear.x, twist.twist.linear.y = v
+        vel.publish(twist)
+        rate.publish(Float64(data=ydot))
+
+    def accepted(theta):    # the configured joints only, in another order
+        return joint_state(['joint3', 'joint1', 'joint2'], np.asarray(theta)[[2, 0, 1]])
+    # With desired velocities every answer is eq. (4) at the configuration it answers: three
+    # configurations, three different answers, so no answer can pass for another's.
+    before, refused, after = (np.array([0.2, 0.9, -0.6]), np.array([-0.4, 0.5, 1.1]),
+                              np.array([0.6, -0.3, 0.8]))
+    answers = [exercise_command(theta, v, ydot) for theta in (before, refused, after)]
+    assert min(np.abs(a - b).max() for a, b in itertools.combinations(answers, 2)) > 1e-3
+    deadline = time.monotonic() + 10.0
+    while True:     # until the desired inputs are in (they arrive in no set order)
+        desire()
+        command = answer(probe, js, accepted(before))
+        if np.allclose(command, answers[0], atol=1e-9) or time.monotonic() > deadline:
+            break
+        time.sleep(0.1)
+    np.testing.assert_allclose(command, answers[0], atol=1e-9)
+    probe.clear()
+    desire()
+    js.publish(joint_state(['joint1', 'joint2', 'joint3', 'gripper'], list(refused) + [0.0]))
     assert wait_until(lambda: 'unknown joint(s) gripper' in suite.log(
         'task_priority_controller'), 5), suite.log('task_priority_controller')
-    assert not probe.received('joint_velocity_commands')
-    # A message with exactly the configured joints is still answered.
-    command = answer(probe, js, joint_state(['joint3', 'joint1', 'joint2'], [-0.6, 0.2, 0.9]))
-    assert list(command) == [0.0, 0.0, 0.0]
+    # The node answers joint_states one at a time in its callback, and the commands reach
+    # us in the order sent (one reliable writer): any command sent on the refused message
+    # (an answer to it, a repeat of the last one, a zero), however late it arrives, arrives
+    # before the answer to the next accepted message.  So the answer to ``after`` must be
+    # the only command since ``before`` was answered.
+    desire()
+    js.publish(accepted(after))
+
+    def commands():
+        return [np.array(m.data) for m in probe.received('joint_velocity_commands')]
+    assert probe.wait_for(lambda: any(np.allclose(c, answers[2], atol=1e-9)
+                                      for c in commands()), 5), commands()
+    got = commands()
+    assert len(got) == 1, f'{len(got)} commands for one accepted message: {got}'
+    np.testing.assert_allclose(got[0], answers[2], atol=1e-9)
+    # Only a command deferred to a timer could come later still; the watchdog's is 100 s
+    # away (0.01 Hz).  A bounded wait of ten default command lifetimes (0.1 s) sees one.
+    time.sleep(1.0)
+    got = commands()
+    assert len(got) == 1, f'a command came after the answer: {got}'
 
 
 @pytest.mark.parametrize('executable, params, named', [
