@@ -13,6 +13,9 @@ The first tests check, without namespaces, that single-host runs get the profile
 Namespaces need root (CI runs as root); elsewhere the tests skip and say why.  Packet loss is
 injected with nftables (``numgen random mod 100 < N drop``, scripts/setup.sh installs nft as
 root).  Delay cannot be injected: this kernel has no netem (sch_netem), so no test claims it.
+The loss applies to every UDP packet (discovery too); what the loss test counts is what it is
+about, the data samples: packets carrying an RTPS DATA submessage of a user writer (found by
+its entity kind, which tells user from builtin discovery writers), seen and dropped, each way.
 """
 
 import itertools
@@ -20,7 +23,6 @@ import json
 import math
 import os
 from pathlib import Path
-import re
 import shutil
 import signal
 import subprocess
@@ -351,19 +353,64 @@ def ee_velocity(t, q, t0, t1):
     return np.polyfit(t[mask], ee, 1)[0]
 
 
+#: The RTPS header (20 bytes) of a UDP payload, as nft raw-payload matches: offsets in bits
+#: from the transport header, whose 8 UDP bytes come first.
+_RTPS_MAGIC = '@th,64,32 0x52545053'  # 'RTPS'
+#: Where Fast DDS puts a DATA submessage (id 0x15) in the packets it sends: after INFO_TS
+#: (0x09, 12 bytes), or after INFO_DST (0x0e, 16 bytes) and INFO_TS (both seen on the link).
+#: The writer's entityKind is the DATA's 16th byte; its top two bits are 00 for a user
+#: entity, 11 for the builtin ones (participant, publication and subscription discovery).
+#: User writers over this link: joint_states and commands at 100 Hz, and a few packets of the
+#: ROS graph's own topics (rosout, parameter_events, ros_discovery_info).  Ports tell
+#: nothing: Fast DDS sent user data to the well-known user ports and to others (7000-7002).
+_USER_DATA_LAYOUTS = (
+    '@th,224,8 0x09 @th,320,8 0x15 @th,440,8 & 0xc0 == 0x00',
+    '@th,224,8 0x0e @th,352,8 0x09 @th,448,8 0x15 @th,568,8 & 0xc0 == 0x00',
+)
+_LOSS_TABLE = 'inet r2loss'
+
+
+def inject_loss(host, ifname, percent):
+    """Drop ``percent`` % of the UDP packets on ``ifname`` of ``host``, each way, at random.
+
+    Every UDP packet has the same chance (discovery too); the counters tell the user data
+    samples from the rest (``data_counts``).
+    """
+    table = _LOSS_TABLE
+    rules = [f'add table {table}']
+    for way, hook, match in (('in', 'input', f'iifname {ifname}'),
+                             ('out', 'output', f'oifname {ifname}')):
+        rules += [f'add chain {table} lose_{way}']
+        rules += [f'add rule {table} lose_{way} {_RTPS_MAGIC} {layout} counter drop '
+                  f'comment "data_dropped_{way}"' for layout in _USER_DATA_LAYOUTS]
+        rules += [f'add rule {table} lose_{way} counter drop comment "other_dropped_{way}"',
+                  f'add chain {table} {way} {{ type filter hook {hook} priority 0 ; }}']
+        rules += [f'add rule {table} {way} {match} meta l4proto udp {_RTPS_MAGIC} {layout} '
+                  f'counter comment "data_seen_{way}"' for layout in _USER_DATA_LAYOUTS]
+        rules += [f'add rule {table} {way} {match} meta l4proto udp '
+                  f'numgen random mod 100 < {percent} jump lose_{way}']
+    host.nft(*rules)
+
+
+def data_counts(host):
+    """Return {counter comment: packets} of ``inject_loss``'s rules on ``host``."""
+    text = _run('ip', 'netns', 'exec', host.name, 'nft', '-j', 'list', 'table',
+                *_LOSS_TABLE.split())
+    counts = {}
+    for item in json.loads(text)['nftables']:
+        rule = item.get('rule')
+        if rule and 'comment' in rule:
+            packets = sum(e['counter']['packets'] for e in rule['expr'] if 'counter' in e)
+            counts[rule['comment']] = counts.get(rule['comment'], 0) + packets
+    return counts
+
+
 def split_suite(network, loss_percent=0):
     """Plant on one host, kinematics + controller + operator on another; return the record."""
     plant, ctrl = network.host('plant'), network.host('ctrl')
     ifname, _ = network.link(plant, ctrl)
     if loss_percent:
-        table = 'inet r2loss'
-        plant.nft(f'add table {table}',
-                  f'add chain {table} in {{ type filter hook input priority 0 ; }}',
-                  f'add chain {table} out {{ type filter hook output priority 0 ; }}',
-                  f'add rule {table} in iifname {ifname} meta l4proto udp '
-                  f'numgen random mod 100 < {loss_percent} counter drop',
-                  f'add rule {table} out oifname {ifname} meta l4proto udp '
-                  f'numgen random mod 100 < {loss_percent} counter drop')
+        inject_loss(plant, ifname, loss_percent)
     record = network.folder / 'plant_states.jsonl'
     plant_env, ctrl_env = multi_host_env(ctrl.address), multi_host_env(plant.address)
     plant.node('arm_simulator', 'arm_simulator.yaml', plant_env)
@@ -387,12 +434,6 @@ def wait_for_motion(record, timeout=30.0):
     return moved()
 
 
-def dropped_packets(host):
-    """Packets the loss rules of ``host`` dropped (nft counters)."""
-    text = _run('ip', 'netns', 'exec', host.name, 'nft', 'list', 'table', 'inet', 'r2loss')
-    return sum(int(n) for n in re.findall(r'counter packets (\d+)', text))
-
-
 @pytest.mark.integration
 @needs_netns
 @pytest.mark.parametrize('loss_percent', [0, 10])
@@ -411,8 +452,18 @@ def test_split_suite_moves_the_end_effector_at_the_commanded_velocity(network, l
         f'end-effector velocity {measured} m/s, commanded {commanded} m/s '
         f'({loss_percent} % loss)')
     if loss_percent:
-        # The rules really dropped traffic: the loop held the velocity through the loss.
-        assert dropped_packets(plant) > 0
+        # The loss hit the loop's own data, each way (joint_states out of the plant host,
+        # commands into it), at about its rate: the loop held the velocity through it.  A
+        # count of any drop would pass with the data going round the rules and only the
+        # discovery traffic lost.
+        counts = data_counts(plant)
+        for way in ('in', 'out'):
+            seen, dropped = counts[f'data_seen_{way}'], counts[f'data_dropped_{way}']
+            assert seen >= 300, f'only {seen} data packets {way} over the link: {counts}'
+            # 10 % of >= 300: a binomial mean of 30 or more; 3 % is 4 standard deviations off.
+            assert dropped >= 0.03 * seen, (
+                f'{dropped} of {seen} data packets {way} dropped at {loss_percent} %: '
+                f'{counts}')
 
 
 @pytest.mark.integration
