@@ -6,8 +6,8 @@ command_watchdog:
   ros__parameters:
     # [s] zeros once no valid command came for this long.  The command then lives at the
     # joints for this plus one velocity_controller update (10 ms at 100 Hz) plus the relay's
-    # own latency: keep the sum below the controller's control_period (default 0.1 s), or
-    # raise control_period to match (docs/ros2-control.md).
+    # own latency: keep the sum below the controller's command_lifetime (default 0.1 s), or
+    # raise command_lifetime to match (docs/ros2-control.md).
     command_timeout: 0.08
     rate_hz: 20.0       # [Hz] zeros repeated this often while no valid command comes
     num_joints: 3       # the velocity_controller's joints; 0 = the first valid command's length

@@ -184,7 +184,7 @@ def test_ros2_control_guide_shows_the_shipped_file_and_its_joints_are_the_contro
     # The relay's timeout plus one controller-manager update fits in the command's lifetime.
     relay = _config('command_watchdog.yaml')['command_watchdog']['ros__parameters']
     lifetime = relay['command_timeout'] + 1.0 / manager['update_rate']
-    assert lifetime < controller['ros__parameters']['control_period']
+    assert lifetime < controller['ros__parameters']['command_lifetime']
     assert relay['num_joints'] == len(controller['ros__parameters']['joint_names'])
 
 

@@ -192,7 +192,9 @@ def test_bench_modules_import_one_another_without_a_cycle():
 
 
 def test_importing_the_whole_core_loads_no_ros_module():
-    modules = [f'robotics2_ros.core.{p.stem}' for p in _modules('core') if p.stem != '__init__']
+    core = REPO / 'robotics2_ros' / 'core'
+    modules = ['robotics2_ros.core.' + '.'.join(p.relative_to(core).with_suffix('').parts)
+               for p in _modules('core') if p.stem != '__init__']
     code = ('import importlib, sys\n'
             f'for m in {modules!r}: importlib.import_module(m)\n'
             'sys.exit(sorted(m for m in sys.modules if m.split(".")[0] in '

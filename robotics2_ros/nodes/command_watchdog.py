@@ -4,7 +4,7 @@ ros2_control's forward_command_controller (and so velocity_controllers/
 JointGroupVelocityController) applies the last command it received at every update, for as long
 as it stays active: if task_priority_controller dies, the arm keeps the last joint velocities.
 The controller's joint-limit argument assumes the opposite, that a command lives at most
-``control_period`` (docs/ros2-control.md).  This node sits between the two:
+``command_lifetime`` (docs/ros2-control.md).  This node sits between the two:
 
 * every valid ``commands_in`` (std_msgs/Float64MultiArray, joint velocities [rad/s]) is
   republished at once on ``commands_out``;
@@ -39,7 +39,7 @@ from robotics2_ros.ros.runtime import (
 PARAMETERS = [
     ParameterSpec('command_timeout', 0.1,
                   'a command older than this (by receipt) is replaced by zeros on '
-                  "commands_out; keep it below the controller's control_period minus one "
+                  "commands_out; keep it below the controller's command_lifetime minus one "
                   'update of the velocity controller', unit='s', low=0.0, low_open=True,
                   high=10.0),
     ParameterSpec('rate_hz', 20.0, 'rate at which zeros are repeated while no valid command '
