@@ -380,7 +380,8 @@ def _synthetic_geometry():
 SYNTHETIC = _synthetic_geometry()
 
 
-def synthetic_run(wrong_state=False, offset=2, lost_at=None, steps=300, dt=0.01):
+def synthetic_run(wrong_state=False, offset=2, lost_at=None, steps=300, dt=0.01,
+                  twist_stops_at=None):
     """Return a model suite's demo segment as bag records (topic, type, t_ns, message).
 
     The controller answers each joint_states with J1(q)^+ v (exact primary task), or, with
@@ -388,6 +389,9 @@ def synthetic_run(wrong_state=False, offset=2, lost_at=None, steps=300, dt=0.01)
     zero residual on command_residuals, as a controller grading itself would.  The recorder
     missed its first ``offset`` commands; the controller never received state ``lost_at``;
     the plant applies a command on the next step, or on the one after (every 7th step).
+    With ``twist_stops_at``, the end-effector velocity is no longer published from that step
+    on, and the controller goes on answering as if it were wanted (graded, its answers would
+    look like the primary task kept exact).
     """
     from geometry_msgs.msg import TwistStamped
     from sensor_msgs.msg import JointState
@@ -405,7 +409,7 @@ def synthetic_run(wrong_state=False, offset=2, lost_at=None, steps=300, dt=0.01)
         js = JointState(name=['joint1', 'joint2', 'joint3'], position=q.tolist(),
                         velocity=applied.tolist())
         records.append(('/arm3r/joint_states', 'sensor_msgs/msg/JointState', t_ns, js))
-        if k % 2 == 0:
+        if k % 2 == 0 and (twist_stops_at is None or k < twist_stops_at):
             twist = TwistStamped()
             twist.twist.linear.x, twist.twist.linear.y = v
             records.append(('/arm3r/ee_velocity_desired', 'geometry_msgs/msg/TwistStamped',
@@ -436,6 +440,15 @@ def test_summary_recomputes_the_primary_error_at_the_state_each_command_answered
     # The controller said 0 both times; the recomputation sees the wrong commands.
     assert wrong.controller_max_primary_residual == 0.0
     assert wrong.max_primary_error > 1e-4, wrong
+
+
+def test_summary_grades_no_command_answered_while_an_input_had_stopped():
+    from robotics2_ros.tools.demo_summary import summarize
+    (full,) = summarize(synthetic_run(), geometry=SYNTHETIC).segments
+    (stopped,) = summarize(synthetic_run(twist_stops_at=150), geometry=SYNTHETIC).segments
+    # The twist stopped half-way: only the commands answered while it kept coming are graded
+    # (about half; a stale twist graded as if wanted would count 300).
+    assert 100 < stopped.graded_commands < 150 < full.graded_commands, (stopped, full)
 
 
 def test_summary_pairs_exactly_across_a_lost_state():

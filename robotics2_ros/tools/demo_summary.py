@@ -20,9 +20,11 @@ applied (in practice most commands are applied on the next step).  A command is 
 where the desired velocity the controller used is not in doubt: every desired message
 recorded from ``DESIRED_MARGIN_S`` before the command and its state to as long after them is
 the same (not next to a switch between two values, and not on a continuously varying, e.g.
-sine, profile), and without feedback gains (with them, the task error the controller read
-would be in doubt too).  Zero commands are not graded: the watchdog's answer no joint_states
-(they show in the ``commands`` count, of non-zero commands, and in the joint speed instead).
+sine, profile), every desired input was fresh (recorded on both sides of the command and its
+state, never more than ``FRESH_GAP_S`` apart in between), and without feedback gains (with
+them, the task error the controller read would be in doubt too).  Zero commands are not
+graded: the watchdog's answer no joint_states (they show in the ``commands`` count, of
+non-zero commands, and in the joint speed instead).
 The bag's receive times order the messages of one topic, not those
 of different topics, so the pairing never relies on them.
 """
@@ -42,6 +44,11 @@ PAIRING_BLOCK = 20
 #: one the controller used: the recorder's receive times of different topics do not follow
 #: the order in which the controller saw them (50 ms apart measured on a loaded machine).
 DESIRED_MARGIN_S = 0.1
+#: Longest gap [s] between two recorded messages of a desired input around a graded command:
+#: a stream that kept coming that densely around it was fresh for the controller (its
+#: command_timeout is 0.1 s; the scenario publishes at 50 Hz).  A command answered while an
+#: input had stopped (a pause of its publisher, the end of a segment) is not graded.
+FRESH_GAP_S = 0.05
 
 
 @dataclass
@@ -223,6 +230,15 @@ def _latest_before(times: np.ndarray, t: float) -> int:
     return int(np.searchsorted(times, t, side='right')) - 1
 
 
+def _fresh(times: np.ndarray, t_from: float, t_to: float) -> bool:
+    """Tell whether a desired input kept coming, densely, from before t_from to after t_to."""
+    first = _latest_before(times, t_from)
+    last = int(np.searchsorted(times, t_to, side='left'))
+    if first < 0 or last >= len(times):
+        return False
+    return bool(np.diff(times[first:last + 1]).max(initial=0.0) <= FRESH_GAP_S)
+
+
 def _unambiguous(times: np.ndarray, values: List[tuple], t_from: float, t_to: float):
     """Return the one desired value recorded around [t_from, t_to], or None if it changed."""
     first = _latest_before(times, t_from - DESIRED_MARGIN_S)
@@ -334,6 +350,8 @@ def _grade(spans, states, commands, v_desired, ydot_desired, geometry):
             ydot = _unambiguous(ydot_t, ydot_desired[1], t_from, t_to)
             q = _by_name(msg.position, msg.name, names)
             if v is None or ydot is None or q is None:
+                continue
+            if not (_fresh(v_t, t_from, t_to) and _fresh(ydot_t, t_from, t_to)):
                 continue
             j1, j2 = stack.jacobians(np.array(q))
             qdot = np.array(values[i])
