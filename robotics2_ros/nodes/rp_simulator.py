@@ -63,7 +63,7 @@ from visualization_msgs.msg import MarkerArray
 
 from robotics2_ros.ros.parameters import ConfigurationError, declare_parameters, ParameterSpec
 from robotics2_ros.ros.runtime import (
-    create_publisher, EXECUTOR_PARAMETER, main_for, ThrottledLog)
+    create_publisher, executor_parameter, main_for, ThrottledLog)
 from robotics2_ros.ros.conversions import diagnostic_status, float64_array, InputError, read_array
 from robotics2_ros.ros.urdf_generator import rp_arm_urdf
 from robotics2_ros.core.rp_dynamics import ConstraintDomainError, Q1_LIMIT, RPArm
@@ -135,7 +135,7 @@ PARAMETERS = rp_model_specs() + [
                   'publish the simulated time on /clock and stamp joint_states with it',
                   read_only=True),
     ParameterSpec('frame_id', 'base_link', 'frame of markers (the arm base frame)'),
-] + marker_specs() + [EXECUTOR_PARAMETER]
+] + marker_specs() + [executor_parameter('single_threaded')]
 
 
 def build_integrator(arm: RPArm, values: dict) -> RPIntegrator:

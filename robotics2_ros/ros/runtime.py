@@ -63,6 +63,12 @@ EXECUTOR_PARAMETER = ParameterSpec(
     choices=EXECUTORS, read_only=True)
 
 
+def executor_parameter(default: str) -> ParameterSpec:
+    """Return the ``executor`` parameter with another default (a node measured on that one)."""
+    return ParameterSpec(EXECUTOR_PARAMETER.name, default, EXECUTOR_PARAMETER.description,
+                         choices=EXECUTORS, read_only=True)
+
+
 def make_executor(choice: str = 'events'):
     """Return a new executor of kind ``choice`` (one of ``EXECUTORS``)."""
     if choice == 'events':
@@ -148,10 +154,16 @@ def run(node_factory: Callable, name: str, args=None) -> int:
 
 
 def _executor_choice(node) -> str:
-    """Return the node's ``executor`` parameter, 'events' for a node that does not declare it."""
+    """Return the node's ``executor`` parameter; single_threaded where it declares none.
+
+    The tools' nodes (recorder, scenario player, demo) keep rclpy's default.  rclpy's
+    EventsExecutor (Jazzy) fails on subscription callbacks that take the message info too
+    ('SystemError: null argument to internal routine' from spin_once): a node with such a
+    callback must not spin on it.
+    """
     if node.has_parameter('executor'):
         return node.get_parameter('executor').value
-    return 'events'
+    return 'single_threaded'
 
 
 def _wake_up():

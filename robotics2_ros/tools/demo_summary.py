@@ -44,11 +44,12 @@ PAIRING_BLOCK = 20
 #: one the controller used: the recorder's receive times of different topics do not follow
 #: the order in which the controller saw them (50 ms apart measured on a loaded machine).
 DESIRED_MARGIN_S = 0.1
-#: Longest gap [s] between two recorded messages of a desired input around a graded command:
+#: Longest gap [s] between two recorded messages of a desired input around a graded command
+#: (below command_timeout, 0.1 s, less what the recorder adds to the gaps under load):
 #: a stream that kept coming that densely around it was fresh for the controller (its
 #: command_timeout is 0.1 s; the scenario publishes at 50 Hz).  A command answered while an
 #: input had stopped (a pause of its publisher, the end of a segment) is not graded.
-FRESH_GAP_S = 0.05
+FRESH_GAP_S = 0.08
 
 
 @dataclass
