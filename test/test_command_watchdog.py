@@ -82,12 +82,16 @@ def test_killing_the_controller_mid_motion_zeros_the_plant_within_the_timeout(pr
     probe.subscribe('joint_states', JointState, depth=10000)
     driver = Driver(probe)
     probe.wait_for_subscribers(driver.twist)
-    probe.wait_for_messages('joint_states', 5, timeout=20)
+    # The controller answers every joint_states (zeros until the driver starts) and the relay
+    # forwards them: once all three arrive here, the probe has matched every publisher it
+    # records (on a loaded machine its own discovery can lag behind the suite's).
+    for topic in ('joint_states', 'joint_velocity_commands', 'plant_commands'):
+        probe.wait_for_messages(topic, 5, timeout=30)
     driver.thread.start()
     try:
         def moving_now():
-            recent = after(probe, 'joint_states', time.monotonic() - 0.3)
-            return recent and all(np.any(np.asarray(s.velocity)) for s in recent)
+            recent = after(probe, 'joint_states', time.monotonic() - 0.5)
+            return sum(bool(np.any(np.asarray(s.velocity))) for s in recent) >= 10
         assert probe.wait_for(moving_now, timeout=30), 'the plant never moved'
         time.sleep(0.5)
         kill_ros = probe.node.get_clock().now().nanoseconds * 1e-9
