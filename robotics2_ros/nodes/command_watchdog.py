@@ -34,7 +34,7 @@ from std_msgs.msg import Float64MultiArray
 from robotics2_ros.ros.conversions import float64_array, InputError, read_array
 from robotics2_ros.ros.parameters import declare_parameters, ParameterSpec
 from robotics2_ros.ros.runtime import (
-    create_publisher, create_side_subscription, main_for, ThrottledLog)
+    create_publisher, create_side_subscription, EXECUTOR_PARAMETER, main_for, ThrottledLog)
 
 PARAMETERS = [
     ParameterSpec('command_timeout', 0.1,
@@ -47,6 +47,7 @@ PARAMETERS = [
     ParameterSpec('num_joints', 0,
                   "length of a valid command (the velocity controller's joints); 0 = the "
                   'length of the first valid command', low=0, high=1000, read_only=True),
+    EXECUTOR_PARAMETER,
 ]
 
 
