@@ -166,3 +166,21 @@ def rclpy_duration(seconds):
     from rclpy.duration import Duration
     return Duration(nanoseconds=int(seconds * 1e9))
 
+
+
+@pytest.mark.integration
+def test_a_publisher_of_the_wrong_type_on_an_input_topic_is_named_in_the_log(probe, suite):
+    # A Twist where a TwistStamped is expected (what teleop tools send by default): DDS never
+    # delivers it, so only the graph can tell.
+    from geometry_msgs.msg import Twist
+    suite.start('task_priority_controller', params={'diagnostics_rate_hz': 5.0})
+    _proc, log = suite.procs['task_priority_controller']
+    teleop = probe.publisher('ee_velocity_desired', Twist)
+    for _ in range(50):
+        teleop.publish(Twist())
+        if 'geometry_msgs/msg/Twist (node' in log.read_text():
+            break
+        time.sleep(0.2)
+    text = log.read_text()
+    assert ('ee_velocity_desired has a publisher of geometry_msgs/msg/Twist' in text
+            and 'takes geometry_msgs/msg/TwistStamped' in text), text
