@@ -1,5 +1,5 @@
 # Parameters of arm_simulator (velocity-controlled 3R plant).
-arm_simulator:
+/**/arm_simulator:  # this node in any namespace (the demo runs it in /arm3r)
   ros__parameters:
     joint_names: [joint1, joint2, joint3]
     joint_convention: relative      # relative (DH, URDF joint positions) or absolute (exercise)

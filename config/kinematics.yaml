@@ -1,23 +1,22 @@
 # Parameters of kinematics_node (node name: kinematics).
 # ros2 run robotics2_ros kinematics_node --ros-args --params-file config/kinematics.yaml
-kinematics:
+/**/kinematics:  # this node in any namespace (the demo runs it in /arm3r)
   ros__parameters:
     joint_names: [joint1, joint2, joint3]
     joint_convention: relative      # relative (DH, URDF joint positions) or absolute (exercise: link angles from x0)
     link_lengths: [1.0, 1.0, 1.0]   # m
-    # The task stack, highest priority first (one block serves kinematics_node and the
-    # controller; each reads the topics it uses).  Types: position, position_x, position_y,
-    # orientation; link 1..n.
+    # The task stack, highest priority first.  Types: position, position_x, position_y,
+    # orientation; link 1..n.  A node's own section holds only what it declares (any other
+    # name stops it): <task>.desired_topic is the controller's.  One file for both nodes:
+    # put the stack under /**: (docs/task-stacks.md).
     tasks: [ee, height]
     ee:
       type: position                # tip (x, y) of link 3: the end effector
       link: 3
-      desired_topic: ee_velocity_desired              # TwistStamped, m/s
       reference_topic: ee_position_reference          # PointStamped, m
     height:
       type: position_y              # the height of the tip of link 2 (the exercise's y_a)
       link: 2
-      desired_topic: second_link_height_rate_desired  # Float64, m/s
       reference_topic: second_link_height_reference   # Float64, m
     strict_joint_names: false       # true: refuse joint_states that name other joints too
     singular_threshold: 0.001       # m/rad: a margin (sigma_min_j1, norm_j2, sigma_min_je, sigma_j2p1) below this raises its flag

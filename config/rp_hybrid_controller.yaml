@@ -1,7 +1,7 @@
 # Parameters of rp_hybrid_controller (hybrid force/motion law of the RP arm on x = k).
 # The model has the names and defaults of rp_simulator's: one file can serve both, or set
 # them apart on purpose to study a model mismatch (docs/hybrid-control.md).
-rp_hybrid_controller:
+/**/rp_hybrid_controller:  # this node in any namespace (the demo runs it in /rp)
   ros__parameters:
     link1_inertia: 0.5          # I1 [kg m^2], >= 0
     link2_inertia: 0.2          # I2 [kg m^2], >= 0

@@ -1,6 +1,6 @@
 # Parameters of rp_simulator (RP arm with its end-effector on the line x = k, real time).
 # Model (read-only): the seed's horizontal-plane arm; the other links' data are optional.
-rp_simulator:
+/**/rp_simulator:  # this node in any namespace (the demo runs it in /rp)
   ros__parameters:
     link1_inertia: 0.5          # I1 [kg m^2], >= 0
     link2_inertia: 0.2          # I2 [kg m^2], >= 0

@@ -150,7 +150,7 @@ def test_demo_records_the_arm_parameters_the_nodes_ran_with(demo_run):
     out, _ = demo_run
     run = json.loads((out / 'run.json').read_text())
     controller = yaml.safe_load((REPO / 'config/task_priority_controller.yaml').read_text())[
-        'task_priority_controller']['ros__parameters']
+        '/**/task_priority_controller']['ros__parameters']
     for key in ('link_lengths', 'joint_convention', 'joint_names'):
         assert run['arm3r'][key] == controller[key], key
     assert run['arm3r']['height.link'] == controller['height']['link']

@@ -41,7 +41,7 @@ AGENT = HERE / 'netns_agent.py'
 NS = '/arm3r'
 # The plant as config/arm_simulator.yaml sets it up (link lengths, joint convention, start).
 PLANT = yaml.safe_load((HERE.parent / 'config' / 'arm_simulator.yaml').read_text())[
-    'arm_simulator']['ros__parameters']
+    '/**/arm_simulator']['ros__parameters']
 LINKS = np.array(PLANT['link_lengths'], dtype=float)  # m
 START = np.array(PLANT['initial_positions'], dtype=float)  # rad, in the plant's convention
 PLANT_TIMEOUT = float(PLANT['command_timeout'])  # s

@@ -28,7 +28,7 @@ TRANSIENT = 0.5
 
 
 def yaml_parameters(path, node):
-    return yaml.safe_load(path.read_text())[node]['ros__parameters']
+    return yaml.safe_load(path.read_text())[f'/**/{node}']['ros__parameters']
 
 
 def test_config_lists_every_parameter_and_the_model_is_the_simulators():

@@ -24,7 +24,7 @@ LABELS = 'h,a_qdot,lambda,kinetic_energy'
 
 
 def config_values():
-    return yaml.safe_load(CONFIG.read_text())['rp_simulator']['ros__parameters']
+    return yaml.safe_load(CONFIG.read_text())['/**/rp_simulator']['ros__parameters']
 
 
 def config_arm():

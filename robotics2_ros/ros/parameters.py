@@ -11,18 +11,31 @@ parameter tables (``markdown_table``), and a test keeps the two in step.
 
 An integer given for a double (``-p rate_hz:=100``, ``rate_hz: 100`` in YAML, or a run-time
 ``ros2 param set ... 100``), or an integer array for a double array, is taken as the same
-number in floating point: that is what people type, and nothing is lost.  Any other type is
-refused with one message naming the parameter, its value and the expected type.
+number in floating point: that is what people type, and nothing is lost.  Any other type (a
+string for a list, a list for a number, a bool for a string) is refused with one message
+naming the parameter, its value and the expected type.
+
+Nothing given at start-up is ignored in silence.  A start-up name the node does not declare (a
+typo such as ``metod``, ``joint_limits.a9.*`` for a joint not in ``joint_names``) stops the node
+with the nearest known name, unless ``allow_unknown_parameters`` (declared on every node) is
+true, which turns it into a warning; names that reach the node only through a wildcard section
+(``/**:``) are refused only if no node of the suite declares them (``suite_parameters``).  A
+params-file section naming no node of the suite is warned about, and refused when its nearest
+suite node is this one (``task_priority_controler:``).  A parameter that must be given when
+another is true (``min_position`` with ``has_position_limits``) is never taken from its default.
 """
 
 from dataclasses import dataclass
 import math
+import sys
 from typing import Any, Callable, Optional, Sequence
 
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
 from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter
+
+from robotics2_ros.ros.parameter_sources import command_line_sections
 
 
 class ConfigurationError(RuntimeError):
@@ -59,6 +72,8 @@ class ParameterSpec:
         read_only: structural parameters that cannot change while running.
         item_type: element type of an array parameter (default from the first element).
         check_fn: extra check returning an error text or None.
+        required_with: name of a bool parameter: when it is true at start-up this one must be
+            given (YAML or -p), its default is never taken (a limit of 0 nobody asked for).
 
     """
 
@@ -74,6 +89,7 @@ class ParameterSpec:
     read_only: bool = False
     item_type: Optional[type] = None
     check_fn: Optional[Callable[[Any], Optional[str]]] = None
+    required_with: Optional[str] = None
 
     @property
     def is_array(self) -> bool:
@@ -106,6 +122,8 @@ class ParameterSpec:
             parts.append(('each ' if self.is_array else '') + bound)
         if self.length is not None:
             parts.append(f'{self.length} entries')
+        if self.required_with:
+            parts.append(f'required when {self.required_with} is true')
         return '; '.join(parts) if parts else 'any'
 
     def descriptor(self) -> ParameterDescriptor:
@@ -126,6 +144,9 @@ class ParameterSpec:
 
     def check(self, value) -> Optional[str]:
         """Return why ``value`` is not acceptable, or None if it is."""
+        # A string is iterable: without this, 'tip' would pass as the task list ['t', 'i', 'p'].
+        if self.is_array != isinstance(value, (list, tuple)):
+            return f'{self.name} = {value!r} is not {_a(_type_name(self))}'
         values = list(value) if self.is_array else [value]
         if self.is_array and not values:
             return f'{self.name} must not be empty'
@@ -138,7 +159,7 @@ class ParameterSpec:
             if self.element_type is int and not isinstance(item, int):
                 return f'{self.name} = {value!r} is not an integer, expected {_type_name(self)}'
             if self.element_type in (str, bool) and not isinstance(item, self.element_type):
-                return f'{self.name} = {value!r} is not a {_type_name(self)}'
+                return f'{self.name} = {value!r} is not {_a(_type_name(self))}'
             if self.element_type in (float, int) and not math.isfinite(item):
                 return f'{self.name} = {value!r} is not finite, accepted: {self.accepted()}'
             if self.choices and item not in self.choices:
@@ -154,16 +175,30 @@ class ParameterSpec:
         return None
 
 
+#: Declared on every node by ``declare_parameters`` (and listed in every README table).
+ALLOW_UNKNOWN = ParameterSpec(
+    'allow_unknown_parameters', False,
+    'false: a start-up parameter this node does not declare (a typo, a joint not in '
+    'joint_names), or a params-file section misspelling its name, stops it (exit 2) naming '
+    'the nearest known name; true: a warning only', read_only=True)
+
+
+def common_specs() -> list:
+    """Return the parameters every node declares besides its own table."""
+    return [ALLOW_UNKNOWN]
+
+
 def declare_parameters(node, specs: Sequence[ParameterSpec],
                        cross_check: Optional[Callable[[dict], Optional[str]]] = None,
-                       on_change: Optional[Callable[[set], None]] = None) -> dict:
+                       on_change: Optional[Callable[[set], None]] = None,
+                       argv: Optional[Sequence[str]] = None) -> dict:
     """Declare ``specs`` on ``node`` with validation; return a live {name: value} dict.
 
     The dict is updated after every accepted change, then ``on_change`` is called with the
     set of changed names, so a node reads its parameters from the dict and uses ``on_change``
     only for side effects such as a new timer period.  (rclpy calls post-set callbacks in the
     reverse order of registration, so a node's own post-set callback could run before the
-    dict is updated: use ``on_change`` instead.)
+    dict is updated: use ``on_change`` instead.)  ``common_specs()`` are declared too.
 
     Args:
         node: the rclpy node.
@@ -171,11 +206,15 @@ def declare_parameters(node, specs: Sequence[ParameterSpec],
         cross_check: optional check of the values taken together (after a change), returning
             an error text or None; e.g. that joint_names and link_lengths have one length.
         on_change: optional callback run after the dict is updated, with the changed names.
+        argv: the command line rclpy was initialised with (default ``sys.argv``, what
+            ``rclpy.init(args=None)`` reads), for where each start-up value came from.
 
     Raises:
-        ConfigurationError: a start-up value (from YAML or --ros-args -p) is refused.
+        ConfigurationError: a start-up value (from YAML or --ros-args -p) is refused, or
+            unknown, or a required one is missing.
 
     """
+    specs = list(specs) + common_specs()
     by_name = {s.name: s for s in specs}
     current = {}
     declared = []  # non-empty once every parameter is declared: no on_change before that
@@ -190,7 +229,9 @@ def declare_parameters(node, specs: Sequence[ParameterSpec],
             if reason:
                 return SetParametersResult(successful=False, reason=reason)
             proposed[param.name] = _python_value(param.value)
-        if cross_check is not None and len(proposed) == len(by_name):
+        # Not while declaring: the start-up cross-check runs once, below, on every value; run
+        # here, its error would be raised as the error of whichever parameter came last.
+        if cross_check is not None and declared:
             reason = cross_check(proposed)
             if reason:
                 return SetParametersResult(successful=False, reason=reason)
@@ -209,23 +250,27 @@ def declare_parameters(node, specs: Sequence[ParameterSpec],
         # rclpy checks the type before any on-set callback: convert integers for doubles here.
         return [_as_declared_type(by_name.get(p.name), p) for p in params]
 
+    _refuse_unknown(node, by_name, start_up_value(node, ALLOW_UNKNOWN),
+                    sys.argv if argv is None else argv)
     node.add_pre_set_parameters_callback(pre_set)
     node.add_on_set_parameters_callback(on_set)
     node.add_post_set_parameters_callback(post_set)
     values = {}
     for spec in specs:
         value = start_up_value(node, spec)
-        # Checked here, so that the error names the parameter once, in this module's words.
-        reason = spec.check(value)
-        if reason:
-            raise ConfigurationError(reason)
         try:
             param = node.declare_parameter(spec.name, value, spec.descriptor(),
                                            ignore_override=True)
         except ParameterException as err:
-            raise ConfigurationError(f'{err}; accepted: {spec.accepted()}') from err
+            # Not expected (start_up_value checked the value): rclpy's text would name the
+            # parameter a second time, and the reason is ours anyway.
+            raise ConfigurationError(
+                f'{spec.name} = {value!r} is refused, accepted: {spec.accepted()}') from err
         values[spec.name] = _python_value(param.value)
     current.update(values)
+    missing = missing_required(specs, current, set(_overrides(node)))
+    if missing:
+        raise ConfigurationError(missing)
     if cross_check is not None:
         reason = cross_check(current)
         if reason:
@@ -234,14 +279,66 @@ def declare_parameters(node, specs: Sequence[ParameterSpec],
     return current
 
 
+def missing_required(specs: Sequence[ParameterSpec], values: dict, given: set) -> Optional[str]:
+    """Return the error for parameters required by a true flag but not given, or None.
+
+    Args:
+        specs: the table.
+        values: the start-up values (the flags are read here).
+        given: the names given at start-up (YAML, -p); a default does not count.
+
+    """
+    missing = [f'{s.name} must be given: {s.required_with} is true (its default '
+               f'{s.default!r} is not taken)'
+               for s in specs if s.required_with and values.get(s.required_with) is True
+               and s.name not in given]
+    return '; '.join(missing) or None
+
+
 def start_up_value(node, spec: ParameterSpec):
-    """Return the start-up value of ``spec`` (override or default), integers made doubles."""
-    # rclpy keeps the --ros-args -p and params-file values in _parameter_overrides and has no
-    # public accessor for them; reading them first lets an integer become the double declared.
-    override = node._parameter_overrides.get(spec.name)
+    """Return the checked start-up value of ``spec`` (override or default), ints as doubles.
+
+    Raises:
+        ConfigurationError: the value is refused (wrong type, out of range), naming it once.
+
+    """
+    override = _overrides(node).get(spec.name)
     if override is None:
         return _ros_default(spec)
-    return _coerce(spec, _python_value(override.value))
+    value = _coerce(spec, _python_value(override.value))
+    reason = spec.check(value)
+    if reason:
+        raise ConfigurationError(reason)
+    return value
+
+
+def _overrides(node) -> dict:
+    # rclpy keeps the --ros-args -p and params-file values in _parameter_overrides and has no
+    # public accessor for them; reading them first lets an integer become the double declared.
+    return node._parameter_overrides
+
+
+def _refuse_unknown(node, by_name: dict, allow: bool, argv: Sequence[str]) -> None:
+    """Raise ``ConfigurationError`` for start-up names the node does not know (or warn)."""
+    # suite_parameters builds on the stack tables, which import this module.
+    from robotics2_ros.ros.suite_parameters import unknown_parameter_problems
+    logger = node.get_logger()
+    sections, unreadable = command_line_sections(argv)
+    for path in unreadable:
+        logger.warning(f'--params-file {path} could not be read again: its names are taken as '
+                       'given to this node')
+    # The parameters rclpy itself declared (use_sim_time, ...) are known.
+    known = set(by_name) | set(node.list_parameters([], 0).names)
+    overrides = {name: _python_value(p.value) for name, p in _overrides(node).items()}
+    refused, notes = unknown_parameter_problems(
+        node.get_name(), node.get_fully_qualified_name(), known, overrides, sections)
+    for note in notes:
+        logger.warning(note)
+    if refused and not allow:
+        raise ConfigurationError(
+            '; '.join(refused) + ' (allow_unknown_parameters: true accepts it with a warning)')
+    for problem in refused:
+        logger.warning(f'{problem} (accepted: allow_unknown_parameters is true)')
 
 
 def _coerce(spec: ParameterSpec, value):
@@ -277,6 +374,10 @@ def _python_value(value):
     return list(value) if isinstance(value, (tuple,)) else value
 
 
+def _a(noun: str) -> str:
+    return ('an ' if noun[0] in 'aeiou' else 'a ') + noun
+
+
 def _type_name(spec: ParameterSpec) -> str:
     name = spec.element_type.__name__
     name = {'float': 'double', 'str': 'string', 'int': 'integer', 'bool': 'bool'}[name]
@@ -284,9 +385,9 @@ def _type_name(spec: ParameterSpec) -> str:
 
 
 def markdown_table(specs: Sequence[ParameterSpec]) -> str:
-    """Render specs as the README's parameter table rows (name, default, unit, accepted)."""
+    """Render specs, then ``common_specs()``, as the README's table (name, default, unit...)."""
     lines = ['| parameter | default | unit | accepted | meaning |', '|---|---|---|---|---|']
-    for s in specs:
+    for s in list(specs) + common_specs():
         default = list(s.default) if s.is_array else s.default
         ro = ' (read-only)' if s.read_only else ''
         lines.append(f'| `{s.name}` | `{default}` | {s.unit or "-"} | {s.accepted()} | '

@@ -11,10 +11,12 @@ The names are the ones users write, so one YAML file serves both nodes::
     joint_limits.joint1.min_position: -1.5         # in joint_states coordinates
 
 The per-task and per-joint parameters exist only once ``tasks`` and ``joint_names`` are known,
-so a node reads those two first (``start_up_value``) and then declares the whole table in one
-go.  A stack that cannot work (unknown type, link out of range, duplicate task name, a topic
-given twice) is refused at start-up with ``ConfigurationError`` naming the parameter, which
-``main_for`` turns into exit code 2.
+so a node reads those two first (``start_up_value``, which refuses a wrong type such as
+``tasks: tip``) and then declares the whole table in one go.  A stack that cannot work
+(unknown type, link out of range, duplicate task name, a topic given twice) is refused at
+start-up with ``ConfigurationError`` naming the parameter, which ``main_for`` turns into exit
+code 2.  A limit switched on (``has_position_limits: true``) needs its values given: a bound
+is never taken from its default of 0.
 """
 
 from dataclasses import dataclass
@@ -39,6 +41,7 @@ _DEFAULTS = {
 }
 _NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 MAX_LINKS = 20
+TASK_FIELDS = ('type', 'link', 'desired_topic', 'reference_topic')
 LIMIT_FIELDS = ('has_position_limits', 'min_position', 'max_position', 'has_velocity_limits',
                 'max_velocity', 'has_acceleration_limits', 'max_acceleration')
 
@@ -105,30 +108,45 @@ def _check_topic(topic) -> Optional[str]:
 
 
 def joint_limit_specs(joint_names: Sequence[str]) -> list:
-    """Return ros2_control joint_limits parameters for each joint, all off by default."""
+    """Return ros2_control joint_limits parameters for each joint, all off by default.
+
+    A value is required (never defaulted) when its ``has_*_limits`` flag is true.
+    """
     specs = []
     for joint in joint_names:
         prefix = f'joint_limits.{joint}'
+        position, velocity, acceleration = (f'{prefix}.has_{kind}_limits' for kind in (
+            'position', 'velocity', 'acceleration'))
         specs += [
-            ParameterSpec(f'{prefix}.has_position_limits', False,
-                          f'{joint} has min_position/max_position', read_only=True),
+            ParameterSpec(position, False, f'{joint} has min_position/max_position',
+                          read_only=True),
             ParameterSpec(f'{prefix}.min_position', 0.0,
                           f'{joint} lower position limit, joint_states coordinates',
-                          unit='rad', read_only=True),
+                          unit='rad', read_only=True, required_with=position),
             ParameterSpec(f'{prefix}.max_position', 0.0,
                           f'{joint} upper position limit, joint_states coordinates',
-                          unit='rad', read_only=True),
-            ParameterSpec(f'{prefix}.has_velocity_limits', False,
+                          unit='rad', read_only=True, required_with=position),
+            ParameterSpec(velocity, False,
                           f'{joint} has max_velocity (else joint_velocity_limit applies)',
                           read_only=True),
             ParameterSpec(f'{prefix}.max_velocity', 0.0, f'{joint} max |velocity|',
-                          unit='rad/s', low=0.0, read_only=True),
-            ParameterSpec(f'{prefix}.has_acceleration_limits', False,
-                          f'{joint} has max_acceleration', read_only=True),
+                          unit='rad/s', low=0.0, read_only=True, required_with=velocity),
+            ParameterSpec(acceleration, False, f'{joint} has max_acceleration',
+                          read_only=True),
             ParameterSpec(f'{prefix}.max_acceleration', 0.0, f'{joint} max |acceleration|',
-                          unit='rad/s^2', low=0.0, read_only=True),
+                          unit='rad/s^2', low=0.0, read_only=True, required_with=acceleration),
         ]
     return specs
+
+
+def scope_hint(name: str, tasks: Sequence[str], joints: Sequence[str]) -> Optional[str]:
+    """Say why a task- or joint-scoped name is unknown (its task or joint is not there)."""
+    parts = name.split('.')
+    if len(parts) == 3 and parts[0] == 'joint_limits' and parts[1] not in joints:
+        return f'joint {parts[1]} is not in joint_names {list(joints)}'
+    if len(parts) == 2 and parts[1] in TASK_FIELDS and parts[0] not in tasks:
+        return f'task {parts[0]} is not in tasks {list(tasks)}'
+    return None
 
 
 @dataclass(frozen=True)
@@ -149,20 +167,26 @@ def stack_parameter_specs(node, base_specs: Sequence[ParameterSpec], topics: Seq
         topics: which task topics the node declares (see ``task_specs``).
         with_limits: declare ``joint_limits.<joint>.*`` (the controller).
 
+    Raises:
+        ConfigurationError: ``tasks``, ``link_lengths`` or ``joint_names`` is refused (a wrong
+            type, an empty list), naming it.
+
     """
-    geometry = arm_geometry_specs()
-    by_name = {s.name: s for s in geometry}
+    by_name = {s.name: s for s in arm_geometry_specs()}
     names = start_up_value(node, tasks_spec())
     links = start_up_value(node, by_name['link_lengths'])
     joints = start_up_value(node, by_name['joint_names'])
-    # A wrong type here is reported by the declaration that follows, with the parameter named.
-    names = list(names) if isinstance(names, list) else list(DEFAULT_TASKS)
-    n = len(links) if isinstance(links, list) and links else 3
-    specs = geometry + [tasks_spec(), strict_joint_names_spec()]
-    specs += task_specs([t for t in names if isinstance(t, str) and _NAME.match(t)], n, topics)
-    if with_limits and isinstance(joints, list):
-        specs += joint_limit_specs([j for j in joints if isinstance(j, str)])
-    return specs + list(base_specs)
+    return stack_specs(names, len(links), joints, topics, with_limits) + list(base_specs)
+
+
+def stack_specs(tasks: Sequence[str], num_links: int, joints: Sequence[str],
+                topics: Sequence[str], with_limits: bool) -> list:
+    """Return the geometry, stack and (``with_limits``) joint-limit specs for these values."""
+    specs = arm_geometry_specs() + [tasks_spec(), strict_joint_names_spec()]
+    specs += task_specs([t for t in tasks if _NAME.match(t)], num_links, topics)
+    if with_limits:
+        specs += joint_limit_specs(joints)
+    return specs
 
 
 def strict_joint_names_spec() -> ParameterSpec:
@@ -239,8 +263,4 @@ def task_topics(values: dict) -> list:
 def documented_specs(base_specs: Sequence[ParameterSpec], topics: Sequence[str],
                      with_limits: bool) -> list:
     """Return the table for the default stack and a joint named ``<joint>`` (README)."""
-    specs = arm_geometry_specs() + [tasks_spec(), strict_joint_names_spec()]
-    specs += task_specs(DEFAULT_TASKS, 3, topics)
-    if with_limits:
-        specs += joint_limit_specs(['<joint>'])
-    return specs + list(base_specs)
+    return stack_specs(DEFAULT_TASKS, 3, ['<joint>'], topics, with_limits) + list(base_specs)
