@@ -206,6 +206,14 @@ def test_a_string_for_the_task_list_in_a_params_file_stops_the_node(tmp_path, na
     assert text == "tasks = 'tip' is not a string array", text
 
 
+def test_a_joint_named_twice_is_refused_as_joint_names_not_as_a_limit(tmp_path, namespace):
+    # Each joint name scopes joint_limits.<joint>.*: declared twice, rclpy's refusal named a
+    # limit parameter nobody gave.
+    text = refusal(tmp_path, namespace, 'task_priority_controller',
+                   params(joint_names='[a, a, b]'))
+    assert text == "joint_names = ['a', 'a', 'b']: names a joint twice", text
+
+
 # Each error names its own parameter, once -------------------------------------------------
 
 @pytest.mark.parametrize('executable', ['task_priority_controller', 'kinematics_node'])

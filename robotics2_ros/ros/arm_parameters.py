@@ -13,7 +13,8 @@ def arm_geometry_specs():
     """Joint names, joint convention and link lengths of the planar arm."""
     return [
         ParameterSpec('joint_names', ['joint1', 'joint2', 'joint3'],
-                      'joints matched by name in joint_states, base to tip', read_only=True),
+                      'joints matched by name in joint_states, base to tip', read_only=True,
+                      check_fn=_check_distinct),
         ParameterSpec('joint_convention', 'relative',
                       'relative: DH joint angles, the URDF joint positions (ROS); absolute: '
                       'link angles from x0 (the exercise)',
@@ -21,6 +22,14 @@ def arm_geometry_specs():
         ParameterSpec('link_lengths', [1.0, 1.0, 1.0], 'link lengths, base to tip', unit='m',
                       low=0.0, low_open=True, read_only=True),
     ]
+
+
+def _check_distinct(names):
+    # Checked on the value alone: each name scopes joint_limits.<joint>.* parameters, which
+    # cannot be declared twice.
+    if len(set(names)) != len(names):
+        return 'names a joint twice'
+    return None
 
 
 def check_arm_geometry(values: dict):
