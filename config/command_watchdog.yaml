@@ -2,7 +2,7 @@
 # forward command controller, which holds the last command forever (docs/ros2-control.md).
 # ros2 run robotics2_ros command_watchdog --ros-args --params-file config/command_watchdog.yaml \
 #   -r commands_in:=joint_velocity_commands -r commands_out:=/velocity_controller/commands
-command_watchdog:
+/**/command_watchdog:  # this node in any namespace
   ros__parameters:
     # [s] zeros once no valid command came for this long.  The command then lives at the
     # joints for this plus one velocity_controller update (10 ms at 100 Hz) plus the relay's

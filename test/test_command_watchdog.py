@@ -138,7 +138,7 @@ def test_killing_the_controller_mid_motion_zeros_the_plant_within_the_timeout(pr
 def _config_parameters():
     """Return the values of config/command_watchdog.yaml, for -p (the test has a namespace)."""
     text = (REPO / 'config/command_watchdog.yaml').read_text()
-    return yaml.safe_load(text)['command_watchdog']['ros__parameters']
+    return yaml.safe_load(text)['/**/command_watchdog']['ros__parameters']
 
 
 def test_bad_commands_are_never_forwarded_and_do_not_hold_off_the_zeros(probe, suite):

@@ -178,11 +178,11 @@ def test_ros2_control_guide_shows_the_shipped_file_and_its_joints_are_the_contro
         'joint_state_broadcaster/JointStateBroadcaster'
     assert manager['velocity_controller']['type'] == \
         'velocity_controllers/JointGroupVelocityController'
-    controller = _config('task_priority_controller.yaml')['task_priority_controller']
+    controller = _config('task_priority_controller.yaml')['/**/task_priority_controller']
     assert shipped['velocity_controller']['ros__parameters']['joints'] == \
         controller['ros__parameters']['joint_names']
     # The relay's timeout plus one controller-manager update fits in the command's lifetime.
-    relay = _config('command_watchdog.yaml')['command_watchdog']['ros__parameters']
+    relay = _config('command_watchdog.yaml')['/**/command_watchdog']['ros__parameters']
     lifetime = relay['command_timeout'] + 1.0 / manager['update_rate']
     assert lifetime < controller['ros__parameters']['command_lifetime']
     assert relay['num_joints'] == len(controller['ros__parameters']['joint_names'])

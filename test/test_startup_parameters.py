@@ -14,7 +14,8 @@ pytestmark = pytest.mark.integration
 
 READY = {'kinematics_node': 'kinematics ready', 'task_priority_controller': 'controller ready',
          'arm_simulator': 'arm simulator ready', 'rp_simulator': 'rp simulator ready',
-         'rp_hybrid_controller': 'rp hybrid controller ready'}
+         'rp_hybrid_controller': 'rp hybrid controller ready',
+         'command_watchdog': 'command watchdog ready'}
 NODE_NAMES = {'kinematics_node': 'kinematics'}
 
 

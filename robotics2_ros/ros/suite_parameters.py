@@ -50,26 +50,30 @@ SUITE_NODES: Dict[str, SuiteNode] = {
     'kinematics': SuiteNode(
         'kinematics_node',
         ('singular_threshold', 'warn_threshold', 'hysteresis_factor', 'diagnostics_rate_hz',
-         'frame_id'),
+         'frame_id', 'executor'),
         shared=('markers',), stack_topics=('reference',)),
     'task_priority_controller': SuiteNode(
         'task_priority_controller',
-        ('method', 'feedback_gains', 'joint_velocity_limit', 'saturation', 'control_period',
-         'command_timeout', 'robust_threshold', 'watchdog_rate_hz', 'diagnostics_rate_hz'),
+        ('method', 'feedback_gains', 'joint_velocity_limit', 'saturation', 'command_lifetime',
+         'recover_into_limits', 'command_timeout', 'stale_input', 'robust_threshold',
+         'watchdog_rate_hz', 'diagnostics_rate_hz', 'executor'),
         stack_topics=('desired',), joint_limits=True),
     'arm_simulator': SuiteNode(
-        'arm_simulator', ('rate_hz', 'command_timeout', 'initial_positions'), shared=('arm',)),
+        'arm_simulator', ('rate_hz', 'command_timeout', 'initial_positions', 'executor'),
+        shared=('arm',)),
     'rp_simulator': SuiteNode(
         'rp_simulator',
         ('dt', 'integrator', 'stabilization', 'baumgarte_alpha', 'baumgarte_beta', 'initial_q1',
          'initial_q1_rate', 'publish_rate_hz', 'real_time_factor', 'command_timeout',
-         'publish_clock', 'frame_id'),
+         'publish_clock', 'frame_id', 'executor'),
         shared=('rp_model', 'markers')),
     'rp_hybrid_controller': SuiteNode(
         'rp_hybrid_controller',
         ('velocity_gain', 'position_gain', 'force_integral_gain', 'force_integral_limit',
          'effort_limits', 'command_timeout', 'diagnostics_rate_hz'),
         shared=('rp_model',)),
+    'command_watchdog': SuiteNode(
+        'command_watchdog', ('command_timeout', 'rate_hz', 'num_joints', 'executor')),
 }
 
 _SHARED = {
