@@ -1,6 +1,6 @@
 # Parameters of rp_simulator (RP arm with its end-effector on the line x = k, real time).
 # Model (read-only): the seed's horizontal-plane arm; the other links' data are optional.
-rp_simulator:
+/**/rp_simulator:  # this node in any namespace (the demo runs it in /rp)
   ros__parameters:
     link1_inertia: 0.5          # I1 [kg m^2], >= 0
     link2_inertia: 0.2          # I2 [kg m^2], >= 0
@@ -25,3 +25,4 @@ rp_simulator:
     command_timeout: 0.1        # [s] an older effort command counts as zero
     frame_id: base_link         # frame of markers
     markers_rate_hz: 10.0       # [Hz] markers at most this often (wall), 0 = off
+    executor: single_threaded   # single_threaded | events (rclpy executor, read-only)
