@@ -61,32 +61,42 @@ def law_answers(cycle):
     return np.array(answers)
 
 
-class RPDriver(Driver):
-    """``Driver`` with RP joint_states (positions and velocities) and the line references."""
+def rp_message():
+    """Return the joint_states message the RP targets are sent (positions and velocities)."""
+    return JointState(name=list(RP_JOINT_NAMES), position=[0.0, 0.0], velocity=[0.0, 0.0],
+                      effort=[0.0, 0.0])
 
-    def __init__(self, cycle):
-        super().__init__(cycle)
-        self._msg = JointState(name=list(RP_JOINT_NAMES), position=[0.0, 0.0],
-                               velocity=[0.0, 0.0], effort=[0.0, 0.0])
 
-    def add_rp_target(self, label, namespace, expected, wants_desired):
-        target = self.add_target(label, namespace, expected)
-        if wants_desired:
-            target.wants_desired = True
-            target.desired = (
-                self.node.create_publisher(Float64, f'{namespace}/line_velocity_desired', 10),
-                self.node.create_publisher(Float64, f'{namespace}/contact_force_desired', 10))
-        return target
+def rp_fill(msg, row):
+    """Put one state of the cycle into the joint_states message: positions, velocities."""
+    msg.position = row[:2]
+    msg.velocity = row[2:]
 
-    def _publish_desired(self, target):
-        target.desired[0].publish(Float64(data=LINE_VELOCITY))
-        target.desired[1].publish(Float64(data=CONTACT_FORCE))
 
-    @staticmethod
-    def _fill(msg, row):
-        """Put one state of the cycle into the joint_states message: positions, velocities."""
-        msg.position = row[:2]
-        msg.velocity = row[2:]
+def rp_desired(node, namespace):
+    """rp_hybrid_controller's references (``Driver.add_target``'s ``desired``)."""
+    pubs = (node.create_publisher(Float64, f'{namespace}/line_velocity_desired', 10),
+            node.create_publisher(Float64, f'{namespace}/contact_force_desired', 10))
+    velocity, force = Float64(data=LINE_VELOCITY), Float64(data=CONTACT_FORCE)
+
+    def publish(target):
+        target.desired[0].publish(velocity)
+        target.desired[1].publish(force)
+    return pubs, publish
+
+
+def add_rp_target(driver, label, namespace, cycle, expected, wants_desired):
+    """Add an RP-arm target to ``driver``: message s is state s mod len(cycle)."""
+    return driver.add_target(label, namespace, expected, wants_desired, cycle=cycle,
+                             msg=rp_message(), fill=rp_fill, desired=rp_desired)
+
+
+def hybrid_process(log_dir, namespace, label='rp_hybrid_controller'):
+    """Start the installed rp_hybrid_controller, its answer on the driver's topic name."""
+    return project_process(
+        'rp_hybrid_controller', log_dir, namespace=namespace,
+        config='rp_hybrid_controller.yaml',
+        args=['--ros-args', '-r', 'effort_commands:=joint_velocity_commands'], label=label)
 
 
 def run(log_dir, quick=False):
@@ -94,19 +104,15 @@ def run(log_dir, quick=False):
     start = time.monotonic()
     rounds, seconds = (2, 2.0) if quick else (6, 5.0)
     cycle = state_cycle()
-    driver = RPDriver(cycle)
-    driver.add_rp_target(ECHO, NAMESPACES[ECHO], cycle[:, :2], wants_desired=False)
-    driver.add_rp_target(CONTROLLER, NAMESPACES[CONTROLLER], law_answers(cycle),
-                         wants_desired=True)
+    driver = Driver(cycle)
+    add_rp_target(driver, ECHO, NAMESPACES[ECHO], cycle, cycle[:, :2], wants_desired=False)
+    add_rp_target(driver, CONTROLLER, NAMESPACES[CONTROLLER], cycle, law_answers(cycle),
+                  wants_desired=True)
     procs = {
         ECHO: bench_script('echo_node.py', log_dir, namespace=NAMESPACES[ECHO],
                            label='echo_rp'),
         # The driver listens on the echo's topic name: the controller's answer is remapped.
-        CONTROLLER: project_process(
-            'rp_hybrid_controller', log_dir, namespace=NAMESPACES[CONTROLLER],
-            config='rp_hybrid_controller.yaml',
-            args=['--ros-args', '-r', 'effort_commands:=joint_velocity_commands'],
-            label='rp_hybrid_controller'),
+        CONTROLLER: hybrid_process(log_dir, NAMESPACES[CONTROLLER]),
     }
     fig = Figure(7, 'rp_hybrid_controller latency',
                  'Time from publishing joint_states (driver) to receiving the effort_commands '

@@ -1,9 +1,11 @@
 """Figures 3 and 4: controller latency and sustained rate, against a raw rclpy echo.
 
 Both use ``ros_driver.Driver`` in this process and the targets as their own processes: the
-installed ``task_priority_controller`` (config/task_priority_controller.yaml), the echo
-(``bench/echo_node.py``) and, as a what-if, the same controller on rclpy's experimental
-EventsExecutor (``bench/controller_events.py``, ROBOTICS2_EXECUTOR=events).
+echo (``bench/echo_node.py``), the installed ``task_priority_controller``
+(config/task_priority_controller.yaml: its default executor, ``events``), the same controller
+with ``-p executor:=single_threaded`` (the what-if row), the same with a 3-level stack, and
+``rp_hybrid_controller`` (config/rp_hybrid_controller.yaml, its default executor, answering the
+RP arm's joint_states with effort_commands; figure 3 only).
 """
 
 import collections
@@ -26,47 +28,64 @@ from robotics2_ros.core.velocity_ik import scale_to_limit, TaskPrioritySolver
 from robotics2_ros.ros.conversions import float64_array
 from ros_driver import configuration_cycle, controller_answers, Driver
 
-ECHO, CONTROLLER, WHAT_IF = 'echo', 'controller', 'controller on EventsExecutor (what-if)'
+ECHO, CONTROLLER = 'echo', 'controller'
+SINGLE = 'controller, executor single_threaded (what-if)'
 STACK3 = 'controller, 3-level stack'
-NAMESPACES = {ECHO: '/bench_echo', CONTROLLER: '/bench_ctl', WHAT_IF: '/bench_ctl_events',
-              STACK3: '/bench_ctl3'}
+HYBRID = 'rp_hybrid_controller'
+NAMESPACES = {ECHO: '/bench_echo', CONTROLLER: '/bench_ctl', SINGLE: '/bench_ctl_single',
+              STACK3: '/bench_ctl3', HYBRID: '/bench_hybrid'}
 #: A third level below the exercise's two: the angle of link 3, held (no desired velocity).
 STACK3_TASK = ('tool', 'orientation', 3)
 STACK3_PARAMS = {'tasks': '[ee, height, tool]', 'tool.type': 'orientation', 'tool.link': 3,
                  'tool.desired_topic': 'tool_rate_desired'}
 LATENCY_RATE_HZ = 1000.0
 SUSTAINED_RATES_HZ = (500.0, 750.0, 1000.0, 1250.0, 1500.0, 2000.0, 3000.0, 4000.0)
-P50_TARGET, P99_TARGET, SUSTAINED_TARGET = 1.2, 1.5, 0.8
+#: Figure 3's targets against the echo (issue 16): p50 ratio, worst-latency ratio; drops are
+#: judged against the echo's count.
+P50_TARGET, WORST_TARGET = 1.2, 2.0
+SUSTAINED_TARGET = 0.8
 
 
 class Targets:
-    """The three target processes and the driver's view of them."""
+    """The target processes and the driver's view of them.
 
-    def __init__(self, log_dir, what_if=True):
+    ``what_if``: also the controller on the SingleThreadedExecutor; ``hybrid``: also
+    rp_hybrid_controller (an RP-arm target: its own cycle of states and references).
+    """
+
+    def __init__(self, log_dir, what_if=True, hybrid=True):
         cycle = configuration_cycle()
         fast_answers, law = controller_answers(cycle)
         self.fast_share = law.solver.fast_solves / len(cycle)
         self.driver = Driver(cycle)
         self.procs = {}
-        labels = [ECHO, CONTROLLER, STACK3] + ([WHAT_IF] if what_if else [])
+        labels = ([ECHO, CONTROLLER] + ([SINGLE] if what_if else []) + [STACK3]
+                  + ([HYBRID] if hybrid else []))
         stack3_answers, _ = controller_answers(cycle, extra_tasks=[STACK3_TASK])
-        expected = {ECHO: cycle, CONTROLLER: fast_answers, WHAT_IF: fast_answers,
+        expected = {ECHO: cycle, CONTROLLER: fast_answers, SINGLE: fast_answers,
                     STACK3: stack3_answers}
         for label in labels:
-            self.driver.add_target(label, NAMESPACES[label], expected[label],
-                                   wants_desired=label != ECHO)
+            if label != HYBRID:
+                self.driver.add_target(label, NAMESPACES[label], expected[label],
+                                       wants_desired=label != ECHO)
         self.procs[ECHO] = bench_script('echo_node.py', log_dir, namespace=NAMESPACES[ECHO])
         self.procs[CONTROLLER] = project_process(
             'task_priority_controller', log_dir, namespace=NAMESPACES[CONTROLLER],
             config='task_priority_controller.yaml')
+        if what_if:
+            self.procs[SINGLE] = project_process(
+                'task_priority_controller', log_dir, namespace=NAMESPACES[SINGLE],
+                config='task_priority_controller.yaml',
+                params={'executor': 'single_threaded'}, label='controller_single_threaded')
         self.procs[STACK3] = project_process(
             'task_priority_controller', log_dir, namespace=NAMESPACES[STACK3],
             config='task_priority_controller.yaml', params=STACK3_PARAMS, label='controller3')
-        if what_if:
-            self.procs[WHAT_IF] = bench_script(
-                'controller_events.py', log_dir, label='controller_events',
-                args=['--ros-args', '-r', f'__ns:={NAMESPACES[WHAT_IF]}', '--params-file',
-                      _config('task_priority_controller.yaml')])
+        if hybrid:
+            import fig_hybrid
+            states = fig_hybrid.state_cycle()
+            fig_hybrid.add_rp_target(self.driver, HYBRID, NAMESPACES[HYBRID], states,
+                                     fig_hybrid.law_answers(states), wants_desired=True)
+            self.procs[HYBRID] = fig_hybrid.hybrid_process(log_dir, NAMESPACES[HYBRID])
         self.labels = labels
 
     def start(self):
@@ -144,15 +163,19 @@ def latency(targets, quick=False):
     echo = pooled[ECHO]
     for label in targets.labels[1:]:
         mine = pooled[label]
-        what_if = label == WHAT_IF
-        p50, p99 = mine['p50'] / echo['p50'], mine['p99'] / echo['p99']
+        what_if = label == SINGLE
+        p50, worst = mine['p50'] / echo['p50'], mine['max'] / echo['max']
         fig.ratios += [
             Ratio(f'{label} p50 / echo p50', p50, '' if what_if else f'<= {P50_TARGET:g}',
                   None if what_if else at_most(p50, P50_TARGET)),
-            Ratio(f'{label} p99 / echo p99', p99, '' if what_if else f'<= {P99_TARGET:g}',
-                  None if what_if else at_most(p99, P99_TARGET)),
-            Ratio(f'{label} dropped messages', mine['dropped'], '' if what_if else '0',
-                  None if what_if else mine['dropped'] == 0, unit='of ' + str(mine['sent'])),
+            Ratio(f'{label} worst / echo worst', worst,
+                  '' if what_if else f'<= {WORST_TARGET:g}',
+                  None if what_if else at_most(worst, WORST_TARGET)),
+            Ratio(f'{label} dropped messages', mine['dropped'],
+                  '' if what_if else f"<= echo's {echo['dropped']}",
+                  None if what_if else mine['dropped'] <= echo['dropped'],
+                  unit='of ' + str(mine['sent'])),
+            Ratio(f'{label} p99 / echo p99', mine['p99'] / echo['p99']),
         ]
     fig.ratios.append(Ratio('echo dropped messages', echo['dropped'], unit=f'of {echo["sent"]}'))
     for label, stats in pooled.items():
@@ -168,16 +191,30 @@ def latency(targets, quick=False):
         f'Driver: one rclpy node spun by an {targets.driver.executor_name} in the sending '
         'thread; the controller also gets ee_velocity_desired = (0.05, 0.03) m/s and '
         'second_link_height_rate_desired = 0.01 m/s at 50 Hz, so its command depends on '
-        'every joint_states, and each answer is matched by value to the message it answers.',
+        'every joint_states, and each answer is matched by value to the message it answers. '
+        'Every message has a zero header stamp: inputs are judged fresh by receipt (a stale '
+        'one would hold the whole command: zeros between two answers).',
+        "Targets (issue 16): p50 <= 1.2x and worst <= 2x the echo's (all messages pooled), "
+        "no more drops than the echo's; p99 / echo p99 is given without a target.",
+        "The controller rows run on their default executor (events: rclpy's EventsExecutor); "
+        f'the {SINGLE} row is the same installed controller with -p '
+        'executor:=single_threaded (no target is judged on it).',
         f'The {STACK3} row is the same controller with a third level, the angle of link 3 '
         'held still (tasks [ee, height, tool], no desired velocity for tool): the recursive '
         'solver over three levels instead of the closed form.',
         'The controller answers method task_priority with the closed-form fast path '
         f"(closed_form_ik; it answers {100 * targets.fast_share:.0f} % of the cycle's "
-        'configurations itself). The what-if row runs the same installed controller on '
-        "rclpy's experimental EventsExecutor (bench/controller_events.py, opt-in with "
-        'ROBOTICS2_EXECUTOR=events); no target is judged on it.',
+        'configurations itself).',
     ]
+    if HYBRID in targets.labels:
+        fig.notes.append(
+            f'The {HYBRID} row: the installed node (config/rp_hybrid_controller.yaml, its '
+            'default executor single_threaded) sent joint_states of the RP arm (positions and '
+            'velocities of a cycle of 2000 consistent states), line_velocity_desired 0.05 m/s '
+            'and contact_force_desired -5 N at 50 Hz; its effort_commands (remapped onto the '
+            "driver's topic) are matched by value to HybridForceMotionLaw's answers. Its "
+            'baseline is the same 3R echo (a message of 2 joints with velocities instead of 3 '
+            'positions). Figure 7 measures it at 200 Hz too, against an echo of its own.')
     if not quick and rounds * seconds < 30.0:
         fig.notes.append('Shortened from 30 s per target.')
     fig.seconds = time.monotonic() - start
@@ -186,8 +223,9 @@ def latency(targets, quick=False):
 
 def sustained(targets, quick=False):
     """Figure 4; ``targets`` is a started ``Targets``."""
-    # The 3-level stack is a latency target (figure 3); its rate sweep would add minutes.
-    labels = [label for label in targets.labels if label != STACK3]
+    # The 3-level stack and the RP controller are latency targets (figure 3); their rate
+    # sweeps would add minutes.
+    labels = [label for label in targets.labels if label not in (STACK3, HYBRID)]
     start = time.monotonic()
     seconds, repetitions = (2.0, 1) if quick else (2.0, 2)
     rates = SUSTAINED_RATES_HZ[:5] if quick else SUSTAINED_RATES_HZ
@@ -221,7 +259,7 @@ def sustained(targets, quick=False):
     echo = statistics.median(best[ECHO])
     for label in labels[1:]:
         value = statistics.median(best[label]) / echo if echo else float('nan')
-        what_if = label == WHAT_IF
+        what_if = label == SINGLE
         fig.ratios.append(Ratio(f'{label} / echo (medians)', value,
                                 '' if what_if else f'>= {SUSTAINED_TARGET:g}',
                                 None if what_if else at_least(value, SUSTAINED_TARGET),
@@ -298,9 +336,12 @@ def callback_costs(repeats=5, calls=2000):
         qdot = general.solve([j1, j2], [v, ydot]).qdot
         command = law.compute(q, [v, ydot], [None, None])
 
+        clock = node.get_clock()
+
         def callback():
-            node.desired[0].set(v)
-            node.desired[1].set(ydot)
+            now_ns = clock.now().nanoseconds
+            node.freshness.receive(0, v, time.monotonic(), now_ns)
+            node.freshness.receive(1, ydot, time.monotonic(), now_ns)
             node._on_joint_states(msg)
 
         def with_solver(solver):
@@ -318,7 +359,8 @@ def callback_costs(repeats=5, calls=2000):
             ('whole callback, closed-form fast path (as shipped)', with_solver(fast)),
             ('whole callback, TaskPrioritySolver (SVDs) wired in', with_solver(general)),
             ('part: JointStateReader.read', lambda: node.reader.read(msg)),
-            ('part: _fresh_inputs (freshness, clock)', node._fresh_inputs),
+            ('part: InputFreshness.judge + clock', lambda: node.freshness.judge(
+                time.monotonic(), clock.now().nanoseconds)),
             ('part: TaskPriorityControlLaw.compute (as shipped)',
              lambda: law.compute(q, [v, ydot], [None, None])),
             ('part: TaskStack.jacobians', lambda: node.stack.jacobians(q)),

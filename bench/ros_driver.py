@@ -8,6 +8,13 @@ and the answer to it is known in advance (the positions for the echo, the contro
 for the controller), so a lost message shows up as a skipped sequence number, never as a
 shifted pairing.  It spins an ``EventsExecutor`` (``rclpy.experimental``) in the sending thread
 itself: no second thread, no GIL hand-over inside a measured interval.
+
+Each target has its own cycle, message and desired inputs (``add_target``'s ``cycle``,
+``fill`` and ``desired`` arguments), so that one driver streams to the 3R targets and the RP
+arm's in the same run.  Every message goes out with a zero header stamp (the controllers then
+judge their inputs' ages by receipt, against this node's 50 Hz desired velocities, well inside
+their 0.1 s ``command_timeout``): a stale input would hold the whole command, and show up as
+all-zero answers between two answers (``zeros_mid_stream``).
 """
 
 from dataclasses import dataclass, field
@@ -86,9 +93,32 @@ def controller_answers(cycle: np.ndarray, method: str = 'task_priority', extra_t
     return answers, law
 
 
+def controller_desired(node: Node, namespace: str):
+    """task_priority_controller's desired velocities: (publishers, publish(target)).
+
+    The twist goes out with a zero stamp (unstamped: judged by receipt only).
+    """
+    pubs = (node.create_publisher(TwistStamped, f'{namespace}/ee_velocity_desired', QOS_DEPTH),
+            node.create_publisher(Float64, f'{namespace}/second_link_height_rate_desired',
+                                  QOS_DEPTH))
+    twist = TwistStamped()
+    twist.twist.linear.x, twist.twist.linear.y = DESIRED_V
+    rate = Float64(data=DESIRED_YDOT)
+
+    def publish(target):
+        target.desired[0].publish(twist)
+        target.desired[1].publish(rate)
+    return pubs, publish
+
+
 @dataclass
 class Target:
-    """One node under test: its namespace, the expected answers and what came back."""
+    """One node under test: its namespace, what it is sent, the expected answers, what came back.
+
+    ``cycle`` (rows as lists) and ``fill(msg, row)`` make message ``s`` of ``msg``;
+    ``publish_desired(target)`` sends the desired inputs on ``desired`` (publishers), at
+    ``DESIRED_RATE_HZ`` while streaming, where ``wants_desired``.
+    """
 
     label: str
     namespace: str
@@ -98,6 +128,10 @@ class Target:
     pub: object = None
     sub: object = None
     desired: tuple = ()
+    cycle: list = None
+    msg: object = None
+    fill: Callable = None
+    publish_desired: Callable = None
 
 
 @dataclass
@@ -147,8 +181,22 @@ class Driver:
         self._msg = JointState(name=list(JOINT_NAMES), position=[0.0, 0.0, 0.0])
 
     def add_target(self, label: str, namespace: str, expected: np.ndarray,
-                   wants_desired: bool = False) -> Target:
-        target = Target(label, namespace, np.asarray(expected), wants_desired)
+                   wants_desired: bool = False, cycle: Optional[np.ndarray] = None,
+                   msg: Optional[JointState] = None, fill: Optional[Callable] = None,
+                   desired: Optional[Callable] = None) -> Target:
+        """Add a target in ``namespace``; its answer to message ``s`` is ``expected[s % M]``.
+
+        Defaults: the driver's 3R cycle, positions only, and task_priority_controller's two
+        desired velocities.  ``desired(node, namespace)`` returns ``(publishers,
+        publish(target))`` for another node's desired inputs (used where ``wants_desired``).
+        """
+        cycle = self.cycle if cycle is None else cycle
+        if len(cycle) != len(expected):
+            raise ValueError(f'{label}: {len(cycle)} states but {len(expected)} answers')
+        target = Target(label, namespace, np.asarray(expected), wants_desired,
+                        cycle=np.asarray(cycle).tolist(),
+                        msg=self._msg if msg is None else msg,
+                        fill=self._fill if fill is None else fill)
         receipts = target.receipts
         perf = time.perf_counter
 
@@ -160,12 +208,8 @@ class Driver:
         target.sub = self.node.create_subscription(
             Float64MultiArray, f'{namespace}/joint_velocity_commands', on_answer, QOS_DEPTH)
         if wants_desired:
-            target.desired = (
-                self.node.create_publisher(TwistStamped, f'{namespace}/ee_velocity_desired',
-                                           QOS_DEPTH),
-                self.node.create_publisher(Float64,
-                                           f'{namespace}/second_link_height_rate_desired',
-                                           QOS_DEPTH))
+            target.desired, target.publish_desired = (desired or controller_desired)(
+                self.node, namespace)
         self.targets[label] = target
         return target
 
@@ -198,28 +242,22 @@ class Driver:
         missing = [t.label for t in targets if not self.connected(t)]
         return f'no match with {", ".join(missing)} after {timeout:g} s'
 
-    def _publish_desired(self, target: Target):
-        twist = TwistStamped()
-        twist.twist.linear.x, twist.twist.linear.y = DESIRED_V
-        target.desired[0].publish(twist)
-        target.desired[1].publish(Float64(data=DESIRED_YDOT))
-
     def send(self, target: Target, rate_hz: float, seconds: float) -> 'Sent':
         """Send joint_states at ``rate_hz`` for ``seconds`` (receipts keep being recorded)."""
         if target.wants_desired:  # fresh desired velocities before the first joint_states
-            self._publish_desired(target)
+            target.publish_desired(target)
             self.spin_for(0.05)
         period = 1.0 / rate_hz
         count = int(round(rate_hz * seconds))
         first_seq = self.seq
         sends = np.empty(count)
         target.receipts.clear()
-        msg = self._msg
-        cycle = self.cycle.tolist()
+        msg = target.msg
+        cycle = target.cycle
         size = len(cycle)
         spin_once = self.executor.spin_once
         publish = target.pub.publish
-        fill = self._fill
+        fill = target.fill
         perf = time.perf_counter
         desired_period = 1.0 / DESIRED_RATE_HZ
         next_desired = perf() + desired_period
@@ -235,7 +273,7 @@ class Driver:
             sends[i] = perf()
             publish(msg)
             if target.wants_desired and sends[i] >= next_desired:
-                self._publish_desired(target)
+                target.publish_desired(target)
                 next_desired += desired_period
         self.seq += count
         elapsed = sends[-1] - sends[0] if count > 1 else 0.0

@@ -7,7 +7,8 @@
 
 Options: ``--quick`` (about 2 minutes, shorter runs, for trying things out), ``--only 1,2``
 (some figures), ``--output PATH`` (default bench/results.md), ``--no-what-if`` (skip the
-controller on the EventsExecutor), ``--no-profile`` (skip the py-spy profile).  Every
+controller with ``-p executor:=single_threaded`` in figures 3 and 4), ``--no-profile`` (skip the
+py-spy profile).  Every
 figure is a ratio against a baseline measured in the same run; nothing is asserted: a missed
 target is a row that says so.  See bench/README.md for what each figure means.
 """
@@ -35,7 +36,7 @@ def parse_args(argv):
     parser.add_argument('--output', default=str(BENCH / 'results.md'),
                         help='where to write the Markdown table (default bench/results.md)')
     parser.add_argument('--no-what-if', action='store_true',
-                        help='do not run the controller on the EventsExecutor')
+                        help='do not run the controller with -p executor:=single_threaded')
     parser.add_argument('--no-profile', action='store_true',
                         help='do not profile the controller and the echo with py-spy')
     parser.add_argument('--domain-id', type=int, default=None,
