@@ -52,10 +52,7 @@ def ros_figures(options, log_dir, figures, profile_out):
     """Figures 3 to 7 (and the profile), between one rclpy init and shutdown."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    import fig_footprint
-    import fig_hybrid
     import fig_ros
-    import fig_sim
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     try:
         wanted = set(options.only)
@@ -84,13 +81,17 @@ def ros_figures(options, log_dir, figures, profile_out):
             finally:
                 codes = targets.close()
                 print(f'[bench]   target exit codes: {codes}', flush=True)
+        # Imported only where wanted: figure 5 needs mujoco (fig_rp), figures 3 and 4 do not.
         if 5 in wanted:
+            import fig_sim
             figures.append(guarded(5, 'rp_simulator real time', fig_sim.run, log_dir,
                                    quick=options.quick))
         if 6 in wanted:
+            import fig_footprint
             figures.append(guarded(6, 'Footprint', fig_footprint.run, log_dir,
                                    quick=options.quick))
         if 7 in wanted:
+            import fig_hybrid
             figures.append(guarded(7, 'rp_hybrid_controller latency', fig_hybrid.run, log_dir,
                                    quick=options.quick))
     finally:
