@@ -149,6 +149,7 @@ def latency(targets, quick=False):
                          'dropped': sum(r.dropped for r in runs),
                          'zeros': sum(r.zero_answers for r in runs),
                          'zeros_mid': sum(r.zeros_mid_stream for r in runs),
+                         'zeros_paused': sum(r.zeros_send_gap for r in runs),
                          'gap': max(r.max_gap for r in runs) * 1e3,
                          'unmatched': sum(r.unmatched for r in runs),
                          'rate': statistics.median(r.achieved_rate_hz for r in runs)}
@@ -183,7 +184,8 @@ def latency(targets, quick=False):
             f'{label}, pooled: p50 {stats["p50"]:.3f} ms, p90 {stats["p90"]:.3f} ms, p99 '
             f'{stats["p99"]:.3f} ms, max {stats["max"]:.3f} ms; {stats["dropped"]} of '
             f'{stats["sent"]} unanswered, {stats["zeros"]} zero commands '
-            f'({stats["zeros_mid"]} between two answers, the others the watchdog before or '
+            f'({stats["zeros_mid"]} between two answers, {stats["zeros_paused"]} of them '
+            'after a pause of the driver >= 0.1 s; the others the watchdog before or '
             f'after a stream), {stats["unmatched"]} unmatched answers, longest time between '
             f'two answers {stats["gap"]:.1f} ms; send rate achieved '
             f'{stats["rate"]:.0f} Hz.')

@@ -37,7 +37,10 @@ DESIRED_YDOT = 0.01
 DESIRED_RATE_HZ = 50.0
 #: Answers are matched to the expected values within this [rad/s] (or rad for the echo).
 MATCH_TOLERANCE = 1e-9
-#: How far ahead of the next expected sequence number an answer is looked for.
+#: How far ahead of the next expected sequence number an answer is looked for first; one
+#: found nowhere there is looked for among all the messages sent before it arrived (after a
+#: long run of drops: a target stalled for more than MATCH_WINDOW messages must not lose the
+#: pairing for the rest of the stream).
 MATCH_WINDOW = 256
 
 
@@ -168,6 +171,16 @@ class StreamResult:
         return self.sent - self.answered
 
 
+def _match_far(values, expected, first_seq, start, stop):
+    """Return the first index in [start, stop) whose expected answer is ``values``, or None."""
+    stop = min(stop, start + len(expected))  # one cycle: every expected answer once
+    if start >= stop:
+        return None
+    rows = expected[(first_seq + np.arange(start, stop)) % len(expected)]
+    hits = np.flatnonzero(np.max(np.abs(rows - values), axis=1) <= MATCH_TOLERANCE)
+    return start + int(hits[0]) if len(hits) else None
+
+
 class Driver:
     """Streams joint_states to targets and pairs their answers (see the module docstring)."""
 
@@ -269,12 +282,15 @@ class Driver:
                 if now >= deadline:
                     break
                 spin_once(timeout_sec=deadline - now)
+            # The desired inputs that are due go out before the joint_states: after a pause of
+            # this process longer than command_timeout, the target would otherwise answer the
+            # first joint_states with stale desired inputs (a hold), an artefact of the driver.
+            if target.wants_desired and now >= next_desired:
+                target.publish_desired(target)
+                next_desired = max(next_desired + desired_period, now)
             fill(msg, cycle[(first_seq + i) % size])
             sends[i] = perf()
             publish(msg)
-            if target.wants_desired and sends[i] >= next_desired:
-                target.publish_desired(target)
-                next_desired += desired_period
         self.seq += count
         elapsed = sends[-1] - sends[0] if count > 1 else 0.0
         return Sent(rate_hz, first_seq, sends,
@@ -321,9 +337,18 @@ class Driver:
                         MATCH_TOLERANCE:
                     found = index
                     break
+            # The messages sent before this answer arrived.
+            causal = int(np.searchsorted(sends, received, side='right'))
+            if found is None:
+                found = _match_far(values, expected, first_seq, next_index + MATCH_WINDOW,
+                                   causal)
             if found is None:
                 unmatched += 1
                 continue
+            # After a run of drops longer than the cycle the same answer was due more than
+            # once: the latest send before the receipt is the one answered (the others would
+            # mean seconds in a queue of depth 10).
+            found += max(0, (causal - 1 - found) // size) * size
             latencies.append(received - sends[found])
             answer_times.append(received)
             answered += 1
