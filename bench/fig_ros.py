@@ -26,7 +26,7 @@ from common import (at_least, at_most, bench_script, Figure, Measure, paired_spr
                     percentile, project_process, Ratio)
 from robotics2_ros.core.velocity_ik import scale_to_limit, TaskPrioritySolver
 from robotics2_ros.ros.conversions import float64_array
-from ros_driver import configuration_cycle, controller_answers, Driver
+from ros_driver import configuration_cycle, controller_answers, Driver, DRIVER_PAUSE
 
 ECHO, CONTROLLER = 'echo', 'controller'
 SINGLE = 'controller, executor single_threaded (what-if)'
@@ -153,10 +153,15 @@ def latency(targets, quick=False):
                          'gap': max(r.max_gap for r in runs) * 1e3,
                          'unmatched': sum(r.unmatched for r in runs),
                          'rate': statistics.median(r.achieved_rate_hz for r in runs)}
+        unpaused = [x * 1e3 for r in runs for x in r.unpaused_latencies]
+        pooled[label]['max_unpaused'] = max(unpaused) if unpaused else float('nan')
+        pooled[label]['paused'] = len(lat) - len(unpaused)
         fig.measures.append(Measure(f'{label}: p50', 'ms', [
             percentile(sorted(r.latencies), 50) * 1e3 for r in runs if r.latencies]))
         fig.measures.append(Measure(f'{label}: p99', 'ms', [
             percentile(sorted(r.latencies), 99) * 1e3 for r in runs if r.latencies]))
+        fig.measures.append(Measure(f'{label}: worst', 'ms', [
+            max(r.latencies) * 1e3 for r in runs if r.latencies]))
         fig.measures.append(Measure(f'{label}: dropped per round', 'messages',
                                     [r.dropped for r in runs]))
         fig.measures.append(Measure(f'{label}: CPU while streaming', '% of a core',
@@ -177,6 +182,8 @@ def latency(targets, quick=False):
                   None if what_if else mine['dropped'] <= echo['dropped'],
                   unit='of ' + str(mine['sent'])),
             Ratio(f'{label} p99 / echo p99', mine['p99'] / echo['p99']),
+            Ratio(f'{label} worst / echo worst, the driver not paused',
+                  mine['max_unpaused'] / echo['max_unpaused']),
         ]
     fig.ratios.append(Ratio('echo dropped messages', echo['dropped'], unit=f'of {echo["sent"]}'))
     for label, stats in pooled.items():
@@ -188,7 +195,9 @@ def latency(targets, quick=False):
             'after a pause of the driver >= 0.1 s; the others the watchdog before or '
             f'after a stream), {stats["unmatched"]} unmatched answers, longest time between '
             f'two answers {stats["gap"]:.1f} ms; send rate achieved '
-            f'{stats["rate"]:.0f} Hz.')
+            f'{stats["rate"]:.0f} Hz; {stats["paused"]} answers crossed a pause of the driver '
+            f'(> {DRIVER_PAUSE * 1e3:g} ms between two sends), the worst of the others '
+            f'{stats["max_unpaused"]:.3f} ms.')
     fig.notes += [
         f'Driver: one rclpy node spun by an {targets.driver.executor_name} in the sending '
         'thread; the controller also gets ee_velocity_desired = (0.05, 0.03) m/s and '
@@ -197,7 +206,10 @@ def latency(targets, quick=False):
         'Every message has a zero header stamp: inputs are judged fresh by receipt (a stale '
         'one would hold the whole command: zeros between two answers).',
         "Targets (issue 16): p50 <= 1.2x and worst <= 2x the echo's (all messages pooled), "
-        "no more drops than the echo's; p99 / echo p99 is given without a target.",
+        "no more drops than the echo's. Without a target: p99 / echo p99, and the worst "
+        'latency of the answers during whose flight the driver never paused (a receipt is '
+        'timed when the driver runs its callback, so a pause of the driver, descheduled on a '
+        'busy machine, adds to the latency of every answer in flight).',
         "The controller rows run on their default executor (events: rclpy's EventsExecutor); "
         f'the {SINGLE} row is the same installed controller with -p '
         'executor:=single_threaded (no target is judged on it).',

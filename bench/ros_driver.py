@@ -35,6 +35,9 @@ DESIRED_V = (0.05, 0.03)
 DESIRED_YDOT = 0.01
 #: Rate of the desired velocities [Hz], as the scenario player sends them.
 DESIRED_RATE_HZ = 50.0
+#: A longer time between two sends [s] (5 periods at 1 kHz) is a pause of this process: the
+#: answers that arrived across one may have waited for this process rather than the target.
+DRIVER_PAUSE = 5e-3
 #: Answers are matched to the expected values within this [rad/s] (or rad for the echo).
 MATCH_TOLERANCE = 1e-9
 #: How far ahead of the next expected sequence number an answer is looked for first; one
@@ -165,6 +168,10 @@ class StreamResult:
     max_gap: float = 0.0        # longest time between two consecutive answers [s]
     first_send: float = math.nan    # time.perf_counter of the first and last send [s]
     last_send: float = math.nan
+    #: of ``latencies``, those of answers during whose flight this process never paused (no
+    #: two sends more than DRIVER_PAUSE apart between the send and the next send after the
+    #: receipt): what the target alone is responsible for.
+    unpaused_latencies: list = field(default_factory=list)
 
     @property
     def dropped(self) -> int:
@@ -317,6 +324,7 @@ class Driver:
         size = len(expected)
         count = len(sends)
         latencies = []
+        spans = []  # (answered index, number of sends before its receipt)
         answered = zeros = unmatched = 0
         next_index = 0
         # A zero between two answers interrupts the stream (an arm would stutter); zeros
@@ -351,6 +359,7 @@ class Driver:
             found += max(0, (causal - 1 - found) // size) * size
             latencies.append(received - sends[found])
             answer_times.append(received)
+            spans.append((found, causal))
             answered += 1
             next_index = found + 1
         mid = paused = 0
@@ -367,11 +376,21 @@ class Driver:
                 if np.any(send_gaps[recent] >= 0.1):
                     paused += 1
         gap = float(np.max(np.diff(answer_times))) if len(answer_times) > 1 else 0.0
+        unpaused = []
+        if spans and len(send_gaps):
+            # paused_before[i]: pauses among the send gaps 0 .. i-1 (gap i: send i to i+1).
+            # An answer to message k received between sends c-1 and c spans gaps k .. c-1,
+            # the last one across its receipt (c = count: received in the drain).
+            paused_before = np.concatenate(([0], np.cumsum(send_gaps > DRIVER_PAUSE)))
+            last = len(send_gaps)
+            unpaused = [lat for lat, (k, c) in zip(latencies, spans)
+                        if paused_before[min(c, last)] == paused_before[min(k, last)]]
         return StreamResult(rate_hz, count, achieved, latencies, answered, zeros, unmatched,
                             zeros_mid_stream=mid, max_gap=gap, zeros_send_gap=paused,
                             max_send_gap=float(send_gaps.max()) if len(send_gaps) else 0.0,
                             first_send=float(sends[0]) if count else math.nan,
-                            last_send=float(sends[-1]) if count else math.nan)
+                            last_send=float(sends[-1]) if count else math.nan,
+                            unpaused_latencies=unpaused)
 
     def close(self):
         self.executor.remove_node(self.node)
