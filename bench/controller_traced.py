@@ -43,17 +43,16 @@ if __name__ == '__main__':
         return wrapper
 
     def timed_sub(label, fn, zero=None):
-        # Two arguments: rclpy hands over the MessageInfo, whose DDS timestamps [ns, system
-        # clock] tell the transport delay (source -> received) from the wait in the
-        # subscription's queue (received -> callback).
-        def wrapper(self, msg, info):
-            t0, wall = perf(), time.time_ns()
+        # One argument: rclpy Jazzy's EventsExecutor (the controller's default) fails on
+        # callbacks that take the MessageInfo, so the DDS timestamps that told the transport
+        # delay from the wait in the subscription's queue are not available: NaN.
+        def wrapper(self, msg):
+            t0 = perf()
             try:
                 return fn(self, msg)
             finally:
                 events.append((label + ('_zero' if zero and zero(self) else ''), t0, perf(),
-                               (wall - info['received_timestamp']) * 1e-6,
-                               (info['received_timestamp'] - info['source_timestamp']) * 1e-6))
+                               float('nan'), float('nan')))
         return wrapper
 
     def watchdog_zero(node):
@@ -71,7 +70,7 @@ if __name__ == '__main__':
 
     for factory, label in (('_twist_callback', 'ee'), ('_rate_callback', 'height')):
         setattr(cls, factory, traced(getattr(cls, factory), label))
-    for name, label, zero in (('_on_joint_states_queue', 'joint_states', command_zero),
+    for name, label, zero in (('_on_joint_states', 'joint_states', command_zero),
                               ('_on_watchdog', 'watchdog', watchdog_zero),
                               ('_publish_diagnostics', 'diagnostics', None)):
         wrap = timed if label in ('watchdog', 'diagnostics') else timed_sub

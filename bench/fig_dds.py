@@ -82,7 +82,7 @@ def child(options):
     from rclpy.signals import SignalHandlerOptions
     import fig_ros
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    targets = fig_ros.Targets(Path(options.log_dir), what_if=False)
+    targets = fig_ros.Targets(Path(options.log_dir), what_if=False, hybrid=False)
     out = {}
     try:
         why = targets.start()

@@ -56,7 +56,7 @@ def main(argv=None):
     traced = 'controller (traced)'
     windows = []
     try:
-        targets = fig_ros.Targets(log_dir, what_if=False)
+        targets = fig_ros.Targets(log_dir, what_if=False, hybrid=False)
         if not options.no_trace:
             os.environ['STALLS_TRACE'] = str(trace_path)
             from ros_driver import controller_answers, configuration_cycle
@@ -137,7 +137,7 @@ def explain(events, windows, count):
         print(f'  {what:20s} n={len(costs):6d} p50 {percentile(costs, 50):.3f} '
               f'p99 {percentile(costs, 99):.3f} max {costs[-1]:.3f} sum {sum(costs):.1f}')
     print('subscriptions: time in the queue (DDS receipt -> callback) and in transport '
-          '(source -> DDS receipt) [ms]:')
+          '(source -> DDS receipt) [ms] (nan: the EventsExecutor hands over no message info):')
     for what in sorted(queued):
         q, t = sorted(queued[what]), sorted(transport[what])
         print(f'  {what:12s} queue p50 {percentile(q, 50):.3f} p99 {percentile(q, 99):.3f} '
