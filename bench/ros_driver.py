@@ -8,6 +8,13 @@ and the answer to it is known in advance (the positions for the echo, the contro
 for the controller), so a lost message shows up as a skipped sequence number, never as a
 shifted pairing.  It spins an ``EventsExecutor`` (``rclpy.experimental``) in the sending thread
 itself: no second thread, no GIL hand-over inside a measured interval.
+
+Each target has its own cycle, message and desired inputs (``add_target``'s ``cycle``,
+``fill`` and ``desired`` arguments), so that one driver streams to the 3R targets and the RP
+arm's in the same run.  Every message goes out with a zero header stamp (the controllers then
+judge their inputs' ages by receipt, against this node's 50 Hz desired velocities, well inside
+their 0.1 s ``command_timeout``): a stale input would hold the whole command, and show up as
+all-zero answers between two answers (``zeros_mid_stream``).
 """
 
 from dataclasses import dataclass, field
@@ -28,9 +35,15 @@ DESIRED_V = (0.05, 0.03)
 DESIRED_YDOT = 0.01
 #: Rate of the desired velocities [Hz], as the scenario player sends them.
 DESIRED_RATE_HZ = 50.0
+#: A longer time between two sends [s] (5 periods at 1 kHz) is a pause of this process: the
+#: answers that arrived across one may have waited for this process rather than the target.
+DRIVER_PAUSE = 5e-3
 #: Answers are matched to the expected values within this [rad/s] (or rad for the echo).
 MATCH_TOLERANCE = 1e-9
-#: How far ahead of the next expected sequence number an answer is looked for.
+#: How far ahead of the next expected sequence number an answer is looked for first; one
+#: found nowhere there is looked for among all the messages sent before it arrived (after a
+#: long run of drops: a target stalled for more than MATCH_WINDOW messages must not lose the
+#: pairing for the rest of the stream).
 MATCH_WINDOW = 256
 
 
@@ -86,9 +99,32 @@ def controller_answers(cycle: np.ndarray, method: str = 'task_priority', extra_t
     return answers, law
 
 
+def controller_desired(node: Node, namespace: str):
+    """task_priority_controller's desired velocities: (publishers, publish(target)).
+
+    The twist goes out with a zero stamp (unstamped: judged by receipt only).
+    """
+    pubs = (node.create_publisher(TwistStamped, f'{namespace}/ee_velocity_desired', QOS_DEPTH),
+            node.create_publisher(Float64, f'{namespace}/second_link_height_rate_desired',
+                                  QOS_DEPTH))
+    twist = TwistStamped()
+    twist.twist.linear.x, twist.twist.linear.y = DESIRED_V
+    rate = Float64(data=DESIRED_YDOT)
+
+    def publish(target):
+        target.desired[0].publish(twist)
+        target.desired[1].publish(rate)
+    return pubs, publish
+
+
 @dataclass
 class Target:
-    """One node under test: its namespace, the expected answers and what came back."""
+    """One node under test: its namespace, what it is sent, the expected answers, what came back.
+
+    ``cycle`` (rows as lists) and ``fill(msg, row)`` make message ``s`` of ``msg``;
+    ``publish_desired(target)`` sends the desired inputs on ``desired`` (publishers), at
+    ``DESIRED_RATE_HZ`` while streaming, where ``wants_desired``.
+    """
 
     label: str
     namespace: str
@@ -98,6 +134,10 @@ class Target:
     pub: object = None
     sub: object = None
     desired: tuple = ()
+    cycle: list = None
+    msg: object = None
+    fill: Callable = None
+    publish_desired: Callable = None
 
 
 @dataclass
@@ -128,10 +168,24 @@ class StreamResult:
     max_gap: float = 0.0        # longest time between two consecutive answers [s]
     first_send: float = math.nan    # time.perf_counter of the first and last send [s]
     last_send: float = math.nan
+    #: of ``latencies``, those of answers during whose flight this process never paused (no
+    #: two sends more than DRIVER_PAUSE apart between the send and the next send after the
+    #: receipt): what the target alone is responsible for.
+    unpaused_latencies: list = field(default_factory=list)
 
     @property
     def dropped(self) -> int:
         return self.sent - self.answered
+
+
+def _match_far(values, expected, first_seq, start, stop):
+    """Return the first index in [start, stop) whose expected answer is ``values``, or None."""
+    stop = min(stop, start + len(expected))  # one cycle: every expected answer once
+    if start >= stop:
+        return None
+    rows = expected[(first_seq + np.arange(start, stop)) % len(expected)]
+    hits = np.flatnonzero(np.max(np.abs(rows - values), axis=1) <= MATCH_TOLERANCE)
+    return start + int(hits[0]) if len(hits) else None
 
 
 class Driver:
@@ -147,8 +201,22 @@ class Driver:
         self._msg = JointState(name=list(JOINT_NAMES), position=[0.0, 0.0, 0.0])
 
     def add_target(self, label: str, namespace: str, expected: np.ndarray,
-                   wants_desired: bool = False) -> Target:
-        target = Target(label, namespace, np.asarray(expected), wants_desired)
+                   wants_desired: bool = False, cycle: Optional[np.ndarray] = None,
+                   msg: Optional[JointState] = None, fill: Optional[Callable] = None,
+                   desired: Optional[Callable] = None) -> Target:
+        """Add a target in ``namespace``; its answer to message ``s`` is ``expected[s % M]``.
+
+        Defaults: the driver's 3R cycle, positions only, and task_priority_controller's two
+        desired velocities.  ``desired(node, namespace)`` returns ``(publishers,
+        publish(target))`` for another node's desired inputs (used where ``wants_desired``).
+        """
+        cycle = self.cycle if cycle is None else cycle
+        if len(cycle) != len(expected):
+            raise ValueError(f'{label}: {len(cycle)} states but {len(expected)} answers')
+        target = Target(label, namespace, np.asarray(expected), wants_desired,
+                        cycle=np.asarray(cycle).tolist(),
+                        msg=self._msg if msg is None else msg,
+                        fill=self._fill if fill is None else fill)
         receipts = target.receipts
         perf = time.perf_counter
 
@@ -160,12 +228,8 @@ class Driver:
         target.sub = self.node.create_subscription(
             Float64MultiArray, f'{namespace}/joint_velocity_commands', on_answer, QOS_DEPTH)
         if wants_desired:
-            target.desired = (
-                self.node.create_publisher(TwistStamped, f'{namespace}/ee_velocity_desired',
-                                           QOS_DEPTH),
-                self.node.create_publisher(Float64,
-                                           f'{namespace}/second_link_height_rate_desired',
-                                           QOS_DEPTH))
+            target.desired, target.publish_desired = (desired or controller_desired)(
+                self.node, namespace)
         self.targets[label] = target
         return target
 
@@ -198,28 +262,22 @@ class Driver:
         missing = [t.label for t in targets if not self.connected(t)]
         return f'no match with {", ".join(missing)} after {timeout:g} s'
 
-    def _publish_desired(self, target: Target):
-        twist = TwistStamped()
-        twist.twist.linear.x, twist.twist.linear.y = DESIRED_V
-        target.desired[0].publish(twist)
-        target.desired[1].publish(Float64(data=DESIRED_YDOT))
-
     def send(self, target: Target, rate_hz: float, seconds: float) -> 'Sent':
         """Send joint_states at ``rate_hz`` for ``seconds`` (receipts keep being recorded)."""
         if target.wants_desired:  # fresh desired velocities before the first joint_states
-            self._publish_desired(target)
+            target.publish_desired(target)
             self.spin_for(0.05)
         period = 1.0 / rate_hz
         count = int(round(rate_hz * seconds))
         first_seq = self.seq
         sends = np.empty(count)
         target.receipts.clear()
-        msg = self._msg
-        cycle = self.cycle.tolist()
+        msg = target.msg
+        cycle = target.cycle
         size = len(cycle)
         spin_once = self.executor.spin_once
         publish = target.pub.publish
-        fill = self._fill
+        fill = target.fill
         perf = time.perf_counter
         desired_period = 1.0 / DESIRED_RATE_HZ
         next_desired = perf() + desired_period
@@ -231,12 +289,15 @@ class Driver:
                 if now >= deadline:
                     break
                 spin_once(timeout_sec=deadline - now)
+            # The desired inputs that are due go out before the joint_states: after a pause of
+            # this process longer than command_timeout, the target would otherwise answer the
+            # first joint_states with stale desired inputs (a hold), an artefact of the driver.
+            if target.wants_desired and now >= next_desired:
+                target.publish_desired(target)
+                next_desired = max(next_desired + desired_period, now)
             fill(msg, cycle[(first_seq + i) % size])
             sends[i] = perf()
             publish(msg)
-            if target.wants_desired and sends[i] >= next_desired:
-                self._publish_desired(target)
-                next_desired += desired_period
         self.seq += count
         elapsed = sends[-1] - sends[0] if count > 1 else 0.0
         return Sent(rate_hz, first_seq, sends,
@@ -263,6 +324,7 @@ class Driver:
         size = len(expected)
         count = len(sends)
         latencies = []
+        spans = []  # (answered index, number of sends before its receipt)
         answered = zeros = unmatched = 0
         next_index = 0
         # A zero between two answers interrupts the stream (an arm would stutter); zeros
@@ -283,11 +345,21 @@ class Driver:
                         MATCH_TOLERANCE:
                     found = index
                     break
+            # The messages sent before this answer arrived.
+            causal = int(np.searchsorted(sends, received, side='right'))
+            if found is None:
+                found = _match_far(values, expected, first_seq, next_index + MATCH_WINDOW,
+                                   causal)
             if found is None:
                 unmatched += 1
                 continue
+            # After a run of drops longer than the cycle the same answer was due more than
+            # once: the latest send before the receipt is the one answered (the others would
+            # mean seconds in a queue of depth 10).
+            found += max(0, (causal - 1 - found) // size) * size
             latencies.append(received - sends[found])
             answer_times.append(received)
+            spans.append((found, causal))
             answered += 1
             next_index = found + 1
         mid = paused = 0
@@ -304,11 +376,21 @@ class Driver:
                 if np.any(send_gaps[recent] >= 0.1):
                     paused += 1
         gap = float(np.max(np.diff(answer_times))) if len(answer_times) > 1 else 0.0
+        unpaused = []
+        if spans and len(send_gaps):
+            # paused_before[i]: pauses among the send gaps 0 .. i-1 (gap i: send i to i+1).
+            # An answer to message k received between sends c-1 and c spans gaps k .. c-1,
+            # the last one across its receipt (c = count: received in the drain).
+            paused_before = np.concatenate(([0], np.cumsum(send_gaps > DRIVER_PAUSE)))
+            last = len(send_gaps)
+            unpaused = [lat for lat, (k, c) in zip(latencies, spans)
+                        if paused_before[min(c, last)] == paused_before[min(k, last)]]
         return StreamResult(rate_hz, count, achieved, latencies, answered, zeros, unmatched,
                             zeros_mid_stream=mid, max_gap=gap, zeros_send_gap=paused,
                             max_send_gap=float(send_gaps.max()) if len(send_gaps) else 0.0,
                             first_send=float(sends[0]) if count else math.nan,
-                            last_send=float(sends[-1]) if count else math.nan)
+                            last_send=float(sends[-1]) if count else math.nan,
+                            unpaused_latencies=unpaused)
 
     def close(self):
         self.executor.remove_node(self.node)

@@ -7,7 +7,8 @@
 
 Options: ``--quick`` (about 2 minutes, shorter runs, for trying things out), ``--only 1,2``
 (some figures), ``--output PATH`` (default bench/results.md), ``--no-what-if`` (skip the
-controller on the EventsExecutor), ``--no-profile`` (skip the py-spy profile).  Every
+controller with ``-p executor:=single_threaded`` in figures 3 and 4), ``--no-profile`` (skip the
+py-spy profile).  Every
 figure is a ratio against a baseline measured in the same run; nothing is asserted: a missed
 target is a row that says so.  See bench/README.md for what each figure means.
 """
@@ -35,7 +36,7 @@ def parse_args(argv):
     parser.add_argument('--output', default=str(BENCH / 'results.md'),
                         help='where to write the Markdown table (default bench/results.md)')
     parser.add_argument('--no-what-if', action='store_true',
-                        help='do not run the controller on the EventsExecutor')
+                        help='do not run the controller with -p executor:=single_threaded')
     parser.add_argument('--no-profile', action='store_true',
                         help='do not profile the controller and the echo with py-spy')
     parser.add_argument('--domain-id', type=int, default=None,
@@ -51,10 +52,7 @@ def ros_figures(options, log_dir, figures, profile_out):
     """Figures 3 to 7 (and the profile), between one rclpy init and shutdown."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    import fig_footprint
-    import fig_hybrid
     import fig_ros
-    import fig_sim
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     try:
         wanted = set(options.only)
@@ -83,13 +81,17 @@ def ros_figures(options, log_dir, figures, profile_out):
             finally:
                 codes = targets.close()
                 print(f'[bench]   target exit codes: {codes}', flush=True)
+        # Imported only where wanted: figure 5 needs mujoco (fig_rp), figures 3 and 4 do not.
         if 5 in wanted:
+            import fig_sim
             figures.append(guarded(5, 'rp_simulator real time', fig_sim.run, log_dir,
                                    quick=options.quick))
         if 6 in wanted:
+            import fig_footprint
             figures.append(guarded(6, 'Footprint', fig_footprint.run, log_dir,
                                    quick=options.quick))
         if 7 in wanted:
+            import fig_hybrid
             figures.append(guarded(7, 'rp_hybrid_controller latency', fig_hybrid.run, log_dir,
                                    quick=options.quick))
     finally:
