@@ -1,25 +1,50 @@
-"""SNS (saturation in the null space) against direct numpy constructions and a linear program.
+"""SNS (saturation in the null space) against a linear program, least-squares oracles and numpy.
 
 Stacks are random planar arms (2 to 10 links, relative joint angles as joint_states report
 them) with up to four levels of tasks: a link tip's position, one coordinate of it, or a link's
-absolute angle (the sum of the joint angles up to it, a row of ones).
+absolute angle (the sum of the joint angles up to it, a row of ones).  Boxes are of three kinds:
+symmetric (0 inside), shifted (any interval: a joint past a position limit must move back) and
+small ones around a random velocity (acceleration bounds of a moving arm at 1 kHz); the last two
+mostly exclude 0.
+
+Oracles, none of them the code under test (which is numpy only, no scipy):
+
+* ``scipy.optimize.linprog`` (HiGHS): the largest scale of a level, max s s.t. J_k qdot = s xdot_k
+  with the levels above held at what the command gives them, inside the box (infeasible: no
+  s >= 0 fits);
+* ``scipy.optimize.lsq_linear`` (BVLS) for the first level's least-squares fallback, and, for
+  lower levels on arms of at most 4 joints, the least-squares optimum by enumerating every face
+  of the box (``least_squares_by_faces``, numpy: exact, as the optimum set has a vertex that is
+  the unique least-squares point of its face);
+* the recursive formula with ``numpy.linalg.pinv`` where the box does not bind.
+
+The box is checked without leaning on the solver's final clip: ``solve`` raises
+``FloatingPointError`` where its command was outside by more than rounding (2e-12 relative), so
+every property test below also checks that, and
+``test_a_command_outside_the_box_is_refused_not_clipped`` checks the refusal itself.
 """
 
-from hypothesis import assume, example, given
+import itertools
+
+from hypothesis import assume, event, example, given, settings
 from hypothesis import strategies as st
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
-from scipy.optimize import linprog
+from scipy.optimize import linprog, lsq_linear
 
 from robotics2_ros.core.planar_arm import PlanarArm, relative_to_absolute_map
 from robotics2_ros.core.sns import SaturationInNullSpaceSolver
 
 SNS = SaturationInNullSpaceSolver()
 KINDS = ('position', 'position_x', 'position_y', 'orientation')
+BOXES = ('symmetric', 'shifted', 'acceleration')
 # Projected Jacobians with a smallest singular value below this are left out of exactness
 # checks: next to a singularity the pseudoinverse is exact only up to eps / sigma.
 WELL_CONDITIONED = 1e-2
+# The issue-16 case: the old SNS returned (0.5, 0, 0), scale 0, and J qdot = (-1, 1).
+ISSUE_16 = ([np.array([[-2.0, 2.0, -2.0], [2.0, 0.0, 2.0]])], [np.array([2.0, 1.0])],
+            np.array([0.5, -1.5, -1.0]), np.array([1.5, 0.5, 0.5]))
 
 
 def task_jacobian(arm, theta, kind, link):
@@ -34,31 +59,39 @@ def task_jacobian(arm, theta, kind, link):
 
 
 @st.composite
-def stacks(draw, max_levels=4, shifted_boxes=False):
-    n = draw(st.integers(2, 10))
+def stacks(draw, max_levels=4, boxes=('symmetric',), kinds=KINDS, max_joints=10):
+    n = draw(st.integers(2, max_joints))
     arm = PlanarArm(tuple(draw(st.lists(st.floats(0.2, 1.5), min_size=n, max_size=n))))
     # No subnormal Jacobian entries: np.linalg.pinv (the oracle) fails to converge on them.
     angle = st.floats(-3.0, 3.0).map(lambda t: 0.0 if abs(t) < 1e-200 else t)
     theta = np.array(draw(st.lists(angle, min_size=n, max_size=n)))
     jacs, vels = [], []
     for _ in range(draw(st.integers(1, max_levels))):
-        kind = draw(st.sampled_from(KINDS))
+        kind = draw(st.sampled_from(kinds))
         jac = task_jacobian(arm, theta, kind, draw(st.integers(1, n)))
         jacs.append(jac)
         vels.append(np.array(draw(st.lists(st.floats(-2.0, 2.0), min_size=jac.shape[0],
                                            max_size=jac.shape[0]))))
+
     def floats(lo, hi):
         return np.array(draw(st.lists(st.floats(lo, hi), min_size=n, max_size=n)))
 
-    if shifted_boxes:
-        # Boxes that need not contain 0: a joint past a limit is being pushed back.
+    box = draw(st.sampled_from(boxes))
+    if box == 'shifted':
         lower = floats(-2.0, 2.0)
         return jacs, vels, lower, lower + floats(0.0, 2.0)
+    if box == 'acceleration':
+        # |qdot - qdot_prev| <= a dt around a moving joint: excludes 0 where |qdot_prev| > a dt.
+        centre, half = floats(-2.0, 2.0), draw(st.floats(1e-3, 0.2))
+        return jacs, vels, centre - half, centre + half
     return jacs, vels, -floats(1e-3, 2.0), floats(1e-3, 2.0)
 
 
 def recursive_by_numpy(jacs, vels):
-    """Recursive task priority by definition (np.linalg.pinv); sigma_min of each J_k P_{k-1}."""
+    """Recursive task priority by definition (np.linalg.pinv); sigma_min of each J_k P_{k-1}.
+
+    SNS holds every level, so these P_{k-1} are its projectors too.
+    """
     n = jacs[0].shape[1]
     qdot = np.zeros(n)
     projector = np.eye(n)
@@ -73,28 +106,12 @@ def recursive_by_numpy(jacs, vels):
     return qdot, sigmas
 
 
-def kept_projected_sigmas(jacs, scales):
-    """Per level, sigma_min of J_k times the projector of the kept (scale > 0) levels above."""
-    n = jacs[0].shape[1]
-    sigmas = []
-    for k, jac in enumerate(jacs):
-        above = [j for j, s in zip(jacs[:k], scales[:k]) if s > 0.0]
-        projector = np.eye(n)
-        if above:
-            augmented = np.vstack(above)
-            projector -= np.linalg.pinv(augmented) @ augmented
-        projected = jac @ projector
-        sigmas.append(np.linalg.svd(projected, compute_uv=False).min()
-                      if projected.shape[0] <= n else 0.0)
-    return sigmas
-
-
 def conditioned(sigmas):
     """Tell whether no level is nearly (but not exactly) singular.
 
     A level with sigma_min between the solver's rank tolerance (1e-9) and ~1e-3 is inverted,
     and its rounding, amplified by 1 / sigma, leaks into the levels above beyond 1e-9: such
-    stacks are left out of the exactness checks (not of the bound checks).
+    stacks are left out of the exactness checks.
     """
     return all(s > WELL_CONDITIONED or s < 1e-12 for s in sigmas)
 
@@ -103,21 +120,174 @@ def in_box(qdot, lower, upper, tol):
     return bool(np.all(qdot >= lower - tol) and np.all(qdot <= upper + tol))
 
 
-@given(stacks(shifted_boxes=True))
-def test_every_command_respects_every_bound_even_when_the_box_excludes_zero(stack):
-    jacs, vels, lower, upper = stack
-    sol = SNS.solve(jacs, vels, lower, upper)
-    # Exactly inside: the solver clips the last ulp.
-    assert np.all(sol.qdot >= lower) and np.all(sol.qdot <= upper)
-    assert all(0.0 <= s <= 1.0 for s in sol.task_scale)
-    assert_allclose(np.sum(sol.contributions, axis=0), sol.qdot, atol=1e-9, rtol=0.0)
+def held_rows(jacs, qdot, k):
+    """Return (A, t): the levels above k held where the command puts them, A qdot = t."""
+    if not k:
+        return np.zeros((0, jacs[0].shape[1])), np.zeros(0)
+    above = np.vstack(jacs[:k])
+    return above, above @ qdot
 
 
-@given(stacks())
-def test_boxed_command_respects_every_bound(stack):
+def max_scale_by_lp(jac, vel, held, lower, upper):
+    """Optimum of max s s.t. J qdot = s xdot, held rows, box, 0 <= s <= 1 (HiGHS); None: none."""
+    n = jac.shape[1]
+    above, values = held
+    cost = np.zeros(n + 1)
+    cost[-1] = -1.0
+    a_eq = np.vstack((np.hstack((jac, -vel[:, None])),
+                      np.hstack((above, np.zeros((above.shape[0], 1))))))
+    result = linprog(cost, A_eq=a_eq, b_eq=np.concatenate((np.zeros(jac.shape[0]), values)),
+                     bounds=list(zip(lower, upper)) + [(0.0, 1.0)], method='highs',
+                     options={'primal_feasibility_tolerance': 1e-10,
+                              'dual_feasibility_tolerance': 1e-10})
+    assert result.status in (0, 2), result.message
+    return result.x[-1] if result.status == 0 else None
+
+
+def least_squares_by_faces(jac, vel, held, lower, upper):
+    """Return min |J qdot - xdot| s.t. held rows and the box, by every face of the box (n <= 4).
+
+    Per face (each joint at its lower bound, its upper bound or free), the minimum-norm
+    least-squares point of the free joints under the held rows; the smallest residual of those
+    inside the box.  The optimum set (a polytope) has a vertex, and a vertex is the unique
+    least-squares point of the face it lies inside: so the enumeration meets the optimum.
+    """
+    above, values = held
+    best = np.inf
+    for face in itertools.product((-1, 0, 1), repeat=jac.shape[1]):
+        face = np.array(face)
+        fixed, free = face != 0, face == 0
+        qdot = np.where(face < 0, lower, upper).astype(float)
+        rhs = values - above[:, fixed] @ qdot[fixed]
+        if free.any():
+            rows = above[:, free]
+            particular = np.linalg.lstsq(rows, rhs, rcond=None)[0] if rows.size else (
+                np.zeros(free.sum()))
+            if rows.size and np.abs(rows @ particular - rhs).max() > 1e-9:
+                continue
+            if rows.size:
+                _, s, vt = np.linalg.svd(rows)
+                null = vt[int(np.count_nonzero(s > 1e-10)):].T
+            else:
+                null = np.eye(free.sum())
+            task = jac[:, free]
+            goal = vel - jac[:, fixed] @ qdot[fixed] - task @ particular
+            z = np.linalg.lstsq(task @ null, goal, rcond=None)[0] if null.size else []
+            qdot[free] = particular + (null @ z if null.size else 0.0)
+        elif rhs.size and np.abs(rhs).max() > 1e-9:
+            continue
+        if in_box(qdot, lower, upper, 1e-9):
+            best = min(best, float(np.linalg.norm(jac @ qdot - vel)))
+    return best
+
+
+def least_squares_oracle(jac, vel, held, lower, upper):
+    """Return the fallback's least-squares optimum, None where no oracle applies (k > 0, n > 4)."""
+    if not held[0].shape[0]:
+        # lsq_linear wants lower < upper: a zero-width bound fixes its joint.
+        qdot, free = lower.astype(float), lower < upper
+        if free.any():
+            goal = vel - jac[:, ~free] @ qdot[~free]
+            qdot[free] = lsq_linear(jac[:, free], goal, (lower[free], upper[free]),
+                                    method='bvls', tol=1e-14).x
+        return float(np.linalg.norm(jac @ qdot - vel))
+    if jac.shape[1] <= 4:
+        return least_squares_by_faces(jac, vel, held, lower, upper)
+    return None
+
+
+def uniform_scale(jac, vel, lower, upper):
+    """Largest s in [0, 1] with s J# xdot inside the box, None where there is none."""
+    direction = np.linalg.pinv(jac) @ vel
+    grid = []
+    for d, lo, hi in zip(direction, lower, upper):
+        if d == 0.0:
+            if not lo <= 0.0 <= hi:
+                return None
+            continue
+        grid.append(sorted((lo / d, hi / d)))
+    start = max([0.0] + [g[0] for g in grid])
+    end = min([1.0] + [g[1] for g in grid])
+    return end if start <= end else None
+
+
+@settings(max_examples=300, deadline=None)
+@given(stacks(boxes=BOXES))
+@example(ISSUE_16)
+def test_every_level_is_a_nonnegative_multiple_of_its_task_or_its_least_squares_fallback(stack):
     jacs, vels, lower, upper = stack
+    sol = SNS.solve(jacs, vels, lower, upper)  # raises where the command left the box
+    assert in_box(sol.qdot, lower, upper, 0.0)
+    sigmas = recursive_by_numpy(jacs, vels)[1]
+    assume(conditioned(sigmas))
+    size = 1.0 + max(np.max(np.abs(c)) for c in sol.contributions)
+    n = jacs[0].shape[1]
+    for k, (jac, vel) in enumerate(zip(jacs, vels)):
+        below = np.sum(sol.contributions[k + 1:], axis=0) if k + 1 < len(jacs) else np.zeros(n)
+        # Whatever the levels below add is invisible to level k, kept or not (strict priority).
+        assert_allclose(jac @ below, 0.0, atol=1e-9 * size, rtol=0.0)
+        if sigmas[k] <= WELL_CONDITIONED:
+            continue
+        held = held_rows(jacs, sol.qdot, k)
+        optimum = max_scale_by_lp(jac, vel, held, lower, upper)
+        scale = sol.task_scale[k]
+        event('box without 0' if not in_box(np.zeros(n), lower, upper, 0.0) else 'box with 0')
+        event('least squares' if sol.least_squares[k] else 's = 1' if scale == 1.0 else
+              's = 0' if scale == 0.0 else '0 < s < 1')
+        if not sol.least_squares[k]:
+            assert 0.0 <= scale <= 1.0
+            assert_allclose(jac @ sol.qdot, scale * vel, atol=1e-9 * size, rtol=0.0)
+            assert optimum is not None and scale <= optimum + 1e-9
+        else:
+            # No s >= 0 fits: the LP must agree, and the task error is the least possible.
+            assert scale == 0.0 and optimum is None
+            best = least_squares_oracle(jac, vel, held, lower, upper)
+            if best is not None:
+                assert np.linalg.norm(jac @ sol.qdot - vel) <= best + 1e-9
+
+
+@settings(max_examples=300, deadline=None)
+@given(stacks(max_levels=1, boxes=BOXES, kinds=KINDS[1:]))
+def test_a_one_dimensional_first_level_reaches_the_lp_optimum(stack):
+    # Where greedy SNS reaches the optimum: a 1-D task on the whole joint space.  From any point
+    # of the box on the scaled family (q_0 = 0 where the box holds it, else the exact path's
+    # q0), every joint moves towards the bound that helps the task, is saturated there when it
+    # reaches it, and the others speed up: the water-filling order, which ends with every joint
+    # at its helping bound (or s = 1), the LP optimum.
+    jacs, vels, lower, upper = stack
+    jac, vel = jacs[0], vels[0]
+    # The greedy stops saturating once the joints left move the task less than 1e-6 of the
+    # whole (MIN_SATURATED_CONDITION): their share of the optimum is then left out.
+    left = np.abs(jac[0])[np.abs(jac[0]) > 0.0]
+    assume(left.size == 0 or left.min() > 1e-6 * np.linalg.norm(jac))
     sol = SNS.solve(jacs, vels, lower, upper)
-    assert np.all(sol.qdot >= lower - 1e-9) and np.all(sol.qdot <= upper + 1e-9)
+    optimum = max_scale_by_lp(jac, vel, held_rows(jacs, sol.qdot, 0), lower, upper)
+    assert sol.least_squares[0] == (optimum is None)
+    if optimum is not None:
+        assert abs(sol.task_scale[0] - optimum) <= 1e-9
+        assert_allclose(jac @ sol.qdot, sol.task_scale[0] * vel, atol=1e-9, rtol=0.0)
+
+
+@settings(max_examples=150, deadline=None)
+@given(stacks(max_levels=1, boxes=BOXES))
+@example(([np.array([[0.54030231, 0.0, 0.0, 0.0, 0.0, 0.0]])], [np.array([0.001])],
+          -np.ones(6), np.array([0.001, 1.0, 1.0, 1.0, 1.0, 1.0])))
+def test_first_level_scale_is_at_least_the_uniform_scale(stack):
+    # Basic SNS is not always LP-optimal: it saturates greedily.  What it guarantees is (i) never
+    # more than the optimum (above) and (ii) never less than scaling J# xdot uniformly into the
+    # box (its first trial), where some factor in [0, 1] does that; the example once came out
+    # 1e-9 above the optimum, from the box widened by its rounding slack.
+    jacs, vels, lower, upper = stack
+    jac, vel = jacs[0], vels[0]
+    assume(np.linalg.svd(jac, compute_uv=False).min() > WELL_CONDITIONED)
+    uniform = uniform_scale(jac, vel, lower, upper)
+    assume(uniform is not None)
+    sol = SNS.solve(jacs, vels, lower, upper)
+    assert not sol.least_squares[0]
+    assert sol.task_scale[0] >= uniform - 1e-9
+    assert sol.task_scale[0] <= max_scale_by_lp(jac, vel, held_rows(jacs, sol.qdot, 0),
+                                                lower, upper) + 1e-9
+    assert_allclose(jac @ sol.qdot, sol.task_scale[0] * vel, atol=1e-9, rtol=0.0)
 
 
 @given(stacks())
@@ -151,64 +321,38 @@ def test_primary_task_is_exact_wherever_its_minimum_norm_solution_fits(stack):
     assert_allclose(j1 @ sol.qdot, vels[0], atol=1e-9, rtol=0.0)
 
 
-@given(stacks())
-def test_kept_levels_are_met_scaled_and_lower_levels_never_disturb_higher_ones(stack):
-    jacs, vels, lower, upper = stack
+def test_the_issue_16_box_without_zero_gives_the_lp_optimum_by_hand():
+    # The LP optimum is 1/3: J q = (2/3, 1/3) needs q1 + q3 = 1/6 and -q1 + q2 - q3 = 1/3, so
+    # q2 = 1/2 (its upper bound) with q1 in [0.5, 1.5]; s > 1/3 would need q2 > 1/2.
+    jacs, vels, lower, upper = ISSUE_16
     sol = SNS.solve(jacs, vels, lower, upper)
-    scales = sol.task_scale
-    sigmas = kept_projected_sigmas(jacs, scales)
-    assume(conditioned(sigmas))
-    size = 1.0 + max(np.max(np.abs(c)) for c in sol.contributions)
-    n = jacs[0].shape[1]
-    for k, jac in enumerate(jacs):
-        if scales[k] == 0.0:
-            # A dropped level contributes nothing and constrains nothing below it.
-            if k:
-                assert not np.any(sol.contributions[k])
-            continue
-        below = np.sum(sol.contributions[k + 1:], axis=0) if k + 1 < len(jacs) else np.zeros(n)
-        # Whatever the levels below add is invisible to a kept level k (strict priority).
-        assert_allclose(jac @ below, 0.0, atol=1e-9 * size, rtol=0.0)
-        if sigmas[k] > WELL_CONDITIONED:
-            assert_allclose(jac @ sol.qdot, scales[k] * vels[k], atol=1e-9 * size, rtol=0.0)
+    assert not sol.least_squares[0]
+    assert_allclose(sol.task_scale, [1.0 / 3.0], atol=1e-12, rtol=0.0)
+    assert_allclose(jacs[0] @ sol.qdot, vels[0] / 3.0, atol=1e-12, rtol=0.0)
+    assert in_box(sol.qdot, lower, upper, 0.0)
 
 
-def max_scale_by_lp(jac, vel, lower, upper):
-    """Optimum of max s s.t. J qdot = s xdot, lower <= qdot <= upper, 0 <= s <= 1 (HiGHS)."""
-    n = jac.shape[1]
-    cost = np.zeros(n + 1)
-    cost[-1] = -1.0
-    result = linprog(cost, A_eq=np.hstack((jac, -vel[:, None])), b_eq=np.zeros(jac.shape[0]),
-                     bounds=list(zip(lower, upper)) + [(0.0, 1.0)], method='highs',
-                     options={'primal_feasibility_tolerance': 1e-10,
-                              'dual_feasibility_tolerance': 1e-10})
-    assert result.status == 0, result.message
-    return result.x[-1]
+def test_a_task_that_the_box_cannot_hold_still_takes_its_least_squares_by_hand():
+    # Joint 1 must move at >= 0.5 (back from past a limit), J = [1 1] wants +1 but joint 2 can
+    # only go from -2 to -1.8: the task moves at q1 + q2 <= 1 - 1.8 < 0 whatever the command,
+    # so no s >= 0 fits.  The closest to +1: q1 = 1 (its upper bound), q2 = -1.8, J q = -0.8.
+    sol = SNS.solve([[[1.0, 1.0]]], [[1.0]], [0.5, -2.0], [1.0, -1.8])
+    assert sol.least_squares == (True,) and sol.task_scale == (0.0,)
+    assert_allclose(sol.qdot, [1.0, -1.8], atol=1e-15, rtol=0.0)
 
 
-@given(stacks(max_levels=1))
-# The scale once came from the box widened by its rounding slack: 1e-9 above the optimum here.
-@example(([np.array([[0.54030231, 0.0, 0.0, 0.0, 0.0, 0.0]])], [np.array([0.001])],
-          -np.ones(6), np.array([0.001, 1.0, 1.0, 1.0, 1.0, 1.0])))
-def test_single_level_scale_is_feasible_and_at_least_the_scaled_minimum_norm_one(stack):
-    # Basic SNS is not always LP-optimal: it saturates greedily (measured on 1000 random 3..10
-    # link arms with a tip-position task: of 527 draws that need scaling, 160 end below the
-    # optimum, median 0.96 of it, worst 0.23).  What it guarantees is (i) never more than the
-    # optimum and (ii) never less than scaling J# xdot uniformly into the box (its first trial).
-    jacs, vels, lower, upper = stack
-    jac, vel = jacs[0], vels[0]
-    assume(np.linalg.svd(jac, compute_uv=False).min() > WELL_CONDITIONED)
-    sol = SNS.solve(jacs, vels, lower, upper)
-    optimum = max_scale_by_lp(jac, vel, lower, upper)
-    assert sol.task_scale[0] <= optimum + 1e-9
-    direction = np.linalg.pinv(jac) @ vel
-    with np.errstate(divide='ignore', over='ignore'):
-        room = np.where(direction > 0, upper / direction,
-                        np.where(direction < 0, lower / direction, np.inf))
-    uniform = min(1.0, float(room.min()))
-    assert sol.task_scale[0] >= uniform - 1e-9
-    if sol.task_scale[0] > 0.0:
-        assert_allclose(jac @ sol.qdot, sol.task_scale[0] * vel, atol=1e-9, rtol=0.0)
+def test_a_command_outside_the_box_is_refused_not_clipped(monkeypatch):
+    # The final clip removes rounding only: a level that left the box is a defect, and the
+    # control law turns the error into a held command with its message.
+    solve_level = SaturationInNullSpaceSolver._level
+
+    def outside(self, *args):
+        scale, qdot, fallback = solve_level(self, *args)
+        return scale, qdot + 1e-9, fallback
+
+    monkeypatch.setattr(SaturationInNullSpaceSolver, '_level', outside)
+    with pytest.raises(FloatingPointError, match='outside the box'):
+        SaturationInNullSpaceSolver().solve([[[1.0, 1.0]]], [[2.0]], [-0.5, -0.5], [0.5, 0.5])
 
 
 def test_saturating_one_joint_meets_the_task_by_hand():
@@ -234,15 +378,17 @@ def test_joint_past_its_limit_is_pushed_back_while_the_task_holds_by_hand():
     assert sol.task_scale == (1.0,)
 
 
-def test_secondary_scaled_then_dropped_leaves_the_primary_untouched_by_hand():
+def test_secondary_scaled_then_a_third_level_held_still_by_hand():
     # Primary qdot_1 = 0.4 (exact); secondary qdot_2 = 3 needs scale 1/3 under |qdot_2| <= 1;
     # the third, qdot_2 + qdot_3 = -5 s, is left only qdot_3 >= -1 with qdot_2 = 1 fixed above:
-    # no s > 0 fits, so it is dropped (scale 0, contributes nothing).
+    # no s > 0 fits, but s = 0 does (qdot_3 = -1), so the third task is held still.  The old
+    # SNS dropped it with qdot_3 = 0: the third task then moved at +1, against the -5 asked.
     jacs = [[[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]], [[0.0, 1.0, 1.0]]]
     sol = SNS.solve(jacs, [[0.4], [3.0], [-5.0]], [-1.0] * 3, [1.0] * 3)
-    assert_allclose(sol.qdot, [0.4, 1.0, 0.0], atol=1e-15, rtol=0.0)
+    assert_allclose(sol.qdot, [0.4, 1.0, -1.0], atol=1e-15, rtol=0.0)
     assert_allclose(sol.task_scale, [1.0, 1.0 / 3.0, 0.0], atol=1e-15, rtol=0.0)
-    assert not np.any(sol.contributions[2])
+    assert sol.least_squares == (False, False, False)
+    assert_allclose(sol.contributions[2], [0.0, 0.0, -1.0], atol=1e-15, rtol=0.0)
 
 
 def test_bad_boxes_are_refused():

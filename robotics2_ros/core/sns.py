@@ -3,24 +3,53 @@
 Flacco, De Luca, Khatib, "Control of Redundant Robots Under Hard Joint Constraints: Saturation
 in the Null Space", IEEE T-RO 31(3), 2015 (and ICRA 2012).  Given task Jacobians J_1..J_l
 (highest priority first, each (m_k, n)), task velocities xdot_k and a box lower <= qdot <= upper
-(e.g. from ``robotics2_ros.core.joint_limits.velocity_bounds``), level k is solved in the null
-space of the levels above:
+(e.g. from ``robotics2_ros.core.joint_limits.velocity_bounds``; it need not contain 0), level k
+is solved in the null space of the levels above, starting from the command q_{k-1} of those
+levels (q_0 = 0):
 
-* qdot_k = base + (J_k Pbar)# (s_k xdot_k - J_k base), where base is qdot_{k-1} with the
-  saturated joints moved to their bounds by the minimum-norm change in range(P_{k-1}), and
-  Pbar the projector onto range(P_{k-1}) with the saturated joints' directions removed, so
+* qdot_k = base + (J_k Pbar)# (s_k xdot_k - J_k base), where base starts at q_{k-1} and takes
+  the saturated joints to their bounds by the minimum-norm change in range(P_{k-1}), and Pbar
+  is the projector onto range(P_{k-1}) with the saturated joints' directions removed, so
   nothing the level adds moves a saturated joint or a higher-priority task;
 * while qdot_k leaves the box, the most critical joint (the one that stops a scaled task
   earliest) is saturated at the bound it crosses and the level is recomputed; each time the
   largest task-scaling factor s in [0, 1] keeping qdot_k in the box is computed, and the best
   (largest s) solution is remembered;
 * when no joint is left to saturate without losing rank in J_k Pbar, the level takes the best
-  scaled solution; a level whose best factor is 0 is dropped (contributes nothing, constrains
-  nothing below it).
+  scaled solution.
 
-Kept levels hold exactly: J_k qdot = s_k xdot_k (up to rounding and the rank of J_k P_{k-1}).
-P_k, the projector of the augmented Jacobian of the kept levels, does not include the
-saturations: a lower level may move a saturated joint back inside the box (it is checked again).
+What every level guarantees, for any box (with or without 0 in it):
+
+* **Kept** (``least_squares[k]`` False): J_k qdot = s_k xdot_k with 0 <= s_k <= 1 (up to
+  rounding and the rank of J_k P_{k-1}: a direction of xdot_k that J_k P_{k-1} cannot reach
+  is left as the levels above made it).  s_k = 0 is a level held still, not dropped.
+* **Least squares** (``least_squares[k]`` True, ``task_scale[k]`` 0): where no s >= 0 fits
+  (not even holding the task still: a joint that must move back from past a limit moves the
+  task, or an acceleration bound cannot stop a moving task within one step), qdot minimises
+  |J_k qdot - xdot_k| inside the box with the levels above held.  The same as the kept case
+  when that minimum is 0 (then s_k = 1).
+* Every level, kept or not, is held by all the levels below it (strict priority), and qdot is
+  inside the box: the solver's points are, up to ``BOX_TOLERANCE``; the final clip only
+  removes that rounding, and a command further out raises ``FloatingPointError``.
+
+The first trial of a level is the minimum-norm family from q_{k-1}: at level 1 from 0, so s_1
+is never below the factor that scales J_1# xdot_1 into the box, where one exists.  Where that
+family misses the box for every s in [0, 1] (it can only when the box excludes 0), the level
+first tries the family from the point of the box nearest 0, and else takes the exact path:
+a bounded least-squares solve (``_box_least_squares``: an active-set method on the joints at
+their bounds) of min |J_k qdot - xdot_k|; where it reaches xdot_k, s_k = 1; where the closest
+task velocity y it reaches certifies that no s v fits (the hyperplane through y normal to
+xdot_k - y separates the segment [0, xdot_k] from what the box allows), the level takes it as
+its least-squares fallback; otherwise a second such solve of min |J_k qdot - s xdot_k| over
+qdot and s in [0, 1] finds a point q0 with J_k q0 = s0 xdot_k (or proves there is none: the
+fallback), and the greedy SNS above runs from q0, whose shifted box [lower - q0, upper - q0]
+contains 0, so J_k qdot = s xdot_k holds along the whole family and s_k >= s0.
+
+The scale found is not always the largest possible (the linear program max s s.t.
+J qdot = s xdot, the levels above held, lower <= qdot <= upper): SNS saturates greedily.  It is
+never above the optimum, and reaches it for a one-dimensional first-level task (every joint
+ends at the bound that helps the task: the water-filling order of the greedy), which
+``test/test_sns.py`` checks against the linear program.
 
 Two choices beyond the paper:
 
@@ -28,16 +57,18 @@ Two choices beyond the paper:
   as is.  The paper checks the box on each level's partial sum, so a joint that level 1 alone
   would push out, and level 2 would bring back, gets saturated at level 1 and the result differs
   from the unconstrained optimum although that one was admissible;
-* the command starts from clip(0, lower, upper), not 0: a joint past a position limit has a box
-  that excludes 0 (it must move back), and every level then works around that push-back.
+* a level that cannot be met is held, not dropped: a level with s_k = 0 (or the least-squares
+  fallback) constrains the levels below it like any other, since a lower level moving a task
+  the box stopped could move it against its desired velocity.
 
-The scale found is not always the largest possible (the linear program max s s.t.
-J qdot = s xdot, lower <= qdot <= upper): SNS saturates greedily.  It is never below the factor
-that scales the minimum-norm solution uniformly into the box (its first trial), and never above
-the optimum.  Cost: one SVD of J_k P_{k-1} per level when no bound is active (the same SVDs give
-sigma_min, the pseudoinverse and P_k; one- and two-row levels away from singularity take the
-cheaper Gram form), plus one such decomposition per saturated joint.
+Cost: one SVD of J_k P_{k-1} per level when no bound is active (the same SVDs give sigma_min,
+the pseudoinverse and P_k; one- and two-row levels away from singularity take the cheaper Gram
+form), plus one such decomposition per saturated joint; the exact path adds one or two small
+active-set solves.
 """
+
+from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -45,7 +76,8 @@ from robotics2_ros.core.velocity_ik import (
     _as_problem, _identity, _min_singular, DEFAULT_RANK_TOLERANCE, GRAM_CONDITION_FLOOR,
     VelocitySolution, VelocitySolver)
 
-#: Relative slack [-] on the box in feasibility tests; the command is then clipped into it.
+#: Relative slack [-] on the box in feasibility tests (times 1 + the largest finite |bound|):
+#: the solver's points are inside the box up to this, and the command is clipped by at most it.
 BOX_TOLERANCE = 1e-12
 #: A saturation that leaves sigma_min(J_k Pbar) at or below this times sigma_max(J_k P_{k-1})
 #: counts as a loss of rank: inverting it would amplify rounding by more than 1e6.
@@ -53,10 +85,29 @@ MIN_SATURATED_CONDITION = 1e-6
 #: A joint whose squared share of the level's free motion, Pbar_jj, is at or below this is not
 #: saturated: fixing it would move the other joints by 1 / Pbar_jj times its correction.
 MIN_FREEDOM = 1e-9
+#: A joint whose squared row of the free basis (orthonormal columns) is at or below this does
+#: not move with the free joints: its row is rounding, its motion at most 1e-13 of a step.
+ROW_NOISE = 1e-26
+#: A least-squares residual [task units] at or below this times (1 + |xdot_k|) counts as 0:
+#: the task velocity (or a multiple of it) is reached.  Rounding leaves ~1e-15.
+REACHED = 1e-11
 
 
-def _decompose(jac, projector, tol, with_drop=True):
-    """Return (pinv, drop, rank, singular values, descending) of M = J_k P for one level.
+@dataclass(frozen=True)
+class SaturationSolution(VelocitySolution):
+    """A ``VelocitySolution`` with, per level, whether it took the least-squares fallback.
+
+    Attributes:
+        least_squares: per level, True where no s >= 0 fits and qdot minimises
+            |J_k qdot - xdot_k| inside the box instead (its ``task_scale`` is then 0).
+
+    """
+
+    least_squares: tuple = ()
+
+
+def _factor(projected, tol, with_drop=True):
+    """Return (pinv, drop, rank, singular values, descending) of one level's matrix M.
 
     ``drop`` = M# M, the projector onto M's row space: P_k = P - drop (None unless
     ``with_drop``: a trial saturation needs only the inverse).  One- and two-row
@@ -64,8 +115,7 @@ def _decompose(jac, projector, tol, with_drop=True):
     ``velocity_ik`` does (LAPACK's call overhead would be most of the level's cost); anything
     else an SVD with singular values at or below ``tol`` truncated.
     """
-    projected = jac.dot(projector)
-    rows = projected.shape[0]
+    rows, cols = projected.shape
     if rows == 1:
         row = projected[0]
         g = float(row.dot(row))
@@ -73,13 +123,21 @@ def _decompose(jac, projector, tol, with_drop=True):
         if sigma > tol:
             pinv = projected.T / g
             return pinv, pinv.dot(projected) if with_drop else None, 1, np.array([sigma])
-        return np.zeros((row.shape[0], 1)), np.zeros((row.shape[0],) * 2), 0, np.array([sigma])
+        return np.zeros((cols, 1)), np.zeros((cols, cols)), 0, np.array([sigma])
+    if cols == 1:
+        # One column (the last free joint of a bounded least-squares step): M# = M^T / |M|^2.
+        g = float(projected[:, 0].dot(projected[:, 0]))
+        if g > tol * tol:
+            pinv = projected.T / g
+            return pinv, pinv.dot(projected) if with_drop else None, 1, np.array([np.sqrt(g)])
+        return np.zeros((1, rows)), np.zeros((1, 1)), 0, np.array([np.sqrt(g)])
     if rows == 2:
         gram = projected.dot(projected.T)
         a, b, c = float(gram[0, 0]), float(gram[0, 1]), float(gram[1, 1])
         largest = 0.5 * (a + c) + float(np.hypot(0.5 * (a - c), b))
         det = a * c - b * b
-        if largest > 0.0 and det > GRAM_CONDITION_FLOOR * largest * largest:
+        # sigma_min^2 = det / largest: relative condition and the absolute rank tolerance.
+        if det > GRAM_CONDITION_FLOOR * largest * largest and det > tol * tol * largest > 0.0:
             pinv = projected.T.dot(np.array(((c, -b), (-b, a))) / det)
             s = np.sqrt(np.array((largest, det / largest)))
             return pinv, pinv.dot(projected) if with_drop else None, 2, s
@@ -94,6 +152,11 @@ def _decompose(jac, projector, tol, with_drop=True):
     basis = vt[:rank]
     pinv = (basis.T / s[:rank]).dot(u[:, :rank].T)
     return pinv, basis.T.dot(basis) if with_drop else None, rank, s
+
+
+def _decompose(jac, projector, tol, with_drop=True):
+    """``_factor`` of M = J_k P for one level."""
+    return _factor(jac.dot(projector), tol, with_drop)
 
 
 def _check_box(lower, upper, n):
@@ -112,9 +175,9 @@ def _check_box(lower, upper, n):
 def _scale_range(a, b, lo, hi, tol):
     # Interval of s with lo <= a s + b <= hi for every joint, intersected with [0, 1]; and per
     # joint the largest s <= 1 at which it is inside (-inf if none: scaling cannot fix it).
-    # The upper end uses the exact bounds, so the binding joint lands on its bound and the
-    # final clip does not bend the scaled task; the lower end and the joints that a does not
-    # move get the slack ``tol``, so rounding does not make a feasible level infeasible.
+    # The upper end uses the exact bounds, so the binding joint lands on its bound; the lower
+    # end and the joints that a does not move get the slack ``tol``, so rounding does not make
+    # a feasible level infeasible.  Every s of the interval is thus within [lo - tol, hi + tol].
     # |a| below 1e-200 counts as 0, so the divisions neither overflow nor divide by zero
     # (cheaper than an np.errstate block); such a joint does not move with s anyway.
     flat = np.abs(a) < 1e-200
@@ -132,15 +195,109 @@ def _scale_range(a, b, lo, hi, tol):
     return max(0.0, float(s_lo.max())), min(1.0, float(s_hi.min())), exit_scale
 
 
+def _fix(free, joint):
+    """Return an orthonormal basis of the columns' span with ``joint``'s motion removed.
+
+    ``free`` (N, f) has orthonormal columns; the result (N, f - 1) spans the directions of
+    range(free) that leave x[joint] unchanged.  A Householder reflection maps the joint's row
+    onto the first column, which is dropped: orthogonal, so it stays accurate however small
+    the joint's share of the motion is (a rank-one downdate of a projector would divide by it).
+    """
+    row = free[joint]
+    norm = math.sqrt(float(row.dot(row)))
+    if norm == 0.0:
+        return free
+    u = row.copy()
+    u[0] += math.copysign(norm, u[0])
+    return (free - np.outer(free.dot(u), u * (2.0 / float(u.dot(u)))))[:, 1:]
+
+
+def _box_least_squares(mat, target, x, basis, lo, hi, tol):
+    """Return the x' minimising |mat x' - target| over x + range(basis), lo <= x' <= hi.
+
+    A primal active-set method (bounded-variable least squares, Stark and Parker 1995, on an
+    affine subspace): from the feasible ``x`` (inside the box up to rounding), step to the
+    least-squares point of the joints not at a bound (minimum-norm where it is not unique)
+    or as far as the box lets; a joint that stops the step is fixed at that bound; at the
+    least-squares point of the free joints, a bound whose multiplier pulls inward is released.
+    ``basis`` (N, r) has orthonormal columns (the motion the levels above allow), None for
+    all of R^N (then the free motion is the free joints themselves).  Finite for a convex
+    problem except through degenerate cycling, which the step limit cuts off (the point
+    returned is then feasible, not optimal).  Singular values of mat restricted to the free
+    motion at or below ``tol`` count as zero.
+    """
+    x = np.array(x, dtype=float)
+    size = x.shape[0]
+    at = np.zeros(size, dtype=np.int8)  # -1 at lower, +1 at upper, 0 free
+    free = basis
+    for _ in range(4 * size + 8):
+        if basis is None:
+            loose = at == 0
+            step = np.zeros(size)
+            if loose.any():
+                step[loose] = _factor(mat[:, loose], tol, with_drop=False)[0].dot(
+                    target - mat.dot(x))
+            moving = loose & (step != 0.0)
+        elif free.shape[1]:
+            step = free.dot(_factor(mat.dot(free), tol, with_drop=False)[0].dot(
+                target - mat.dot(x)))
+            # A joint whose row of the free basis is rounding (it moves with the fixed joints
+            # only) neither stops a step nor gets fixed: that would remove a real direction.
+            moving = (at == 0) & (step != 0.0) & (np.einsum('ij,ij->i', free, free) > ROW_NOISE)
+        else:
+            step, moving = None, None
+        if moving is not None and moving.any():
+            d = np.where(moving, step, 1.0)
+            room = np.where(d > 0.0, hi - x, lo - x) / d
+            room[~moving] = np.inf
+            joint = int(np.argmin(room))
+            alpha = max(float(room[joint]), 0.0)
+            if alpha < 1.0:
+                x += alpha * step
+                at[joint] = 1 if step[joint] > 0.0 else -1
+                x[joint] = hi[joint] if at[joint] > 0 else lo[joint]
+                if basis is not None:
+                    free = _fix(free, joint)
+                continue
+            x += step
+        held = np.flatnonzero(at)
+        if not held.size:
+            return x
+        # KKT at the free motion's optimum: basis^T (gradient + sum mu_j e_j) = 0; a bound holds
+        # the optimum back where mu_j points out of the box (mu_j >= 0 at upper, <= 0 at lower).
+        gradient = mat.T.dot(mat.dot(x) - target)
+        if basis is None:
+            mu = -gradient[held]
+        else:
+            mu = -_factor(basis[held], 1e-10, with_drop=False)[0].T.dot(basis.T.dot(gradient))
+        pull = at[held] * mu
+        worst = int(np.argmin(pull))
+        if pull[worst] >= -1e-12 * (1.0 + float(np.abs(gradient).max())):
+            break
+        at[held[worst]] = 0
+        if basis is not None:
+            free = basis
+            for joint in np.flatnonzero(at):
+                free = _fix(free, joint)
+    # The joints at a bound sit on it (their rows of the free motion are rounding).
+    return np.where(at > 0, hi, np.where(at < 0, lo, x))
+
+
+def _range_basis(projector):
+    # Orthonormal basis of range(P) of an orthogonal projector (eigenvalues 0 or 1).
+    values, vectors = np.linalg.eigh(projector)
+    return vectors[:, values > 0.5]
+
+
 class SaturationInNullSpaceSolver(VelocitySolver):
     """SNS: strict task priority with hard joint-velocity bounds and per-level task scaling.
 
     Args:
         rank_tolerance: singular values of J_k P_{k-1} at or below this count as zero.
 
-    ``solve`` returns a ``VelocitySolution`` with ``task_scale`` the per-level factor s_k and
-    ``contributions`` the per-level joint velocities (they add up to ``qdot``; the first also
-    carries clip(0, lower, upper), the push-back of joints whose box excludes 0).
+    ``solve`` returns a ``SaturationSolution`` with ``task_scale`` the per-level factor s_k,
+    ``least_squares`` the per-level fallback flags (see the module docstring) and
+    ``contributions`` the per-level joint velocities q_k - q_{k-1} (they add up to ``qdot``).
 
     """
 
@@ -149,14 +306,20 @@ class SaturationInNullSpaceSolver(VelocitySolver):
     def __init__(self, rank_tolerance: float = DEFAULT_RANK_TOLERANCE):
         self.rank_tolerance = rank_tolerance
 
-    def solve(self, jacobians, velocities, lower=None, upper=None) -> VelocitySolution:
+    def solve(self, jacobians, velocities, lower=None, upper=None) -> SaturationSolution:
         """Joint velocities [rad/s] realising the tasks by priority within lower <= qdot <= upper.
 
         Args:
             jacobians: task Jacobians, highest priority first, each (m_k, n).
             velocities: task velocities xdot_k, each (m_k,).
             lower, upper: joint-velocity box, each (n,) (None: unbounded, giving the plain
-                recursive task-priority solution); infinite entries are allowed.
+                recursive task-priority solution); infinite entries are allowed, and the box
+                need not contain 0.
+
+        Raises:
+            ValueError: bounds of the wrong shape, NaN or crossed.
+            FloatingPointError: the command left the box by more than the rounding slack
+                (a defect of the solver, never clipped away silently).
 
         """
         jacs, vels, n = _as_problem(jacobians, velocities)
@@ -167,7 +330,8 @@ class SaturationInNullSpaceSolver(VelocitySolver):
         lo_slack, hi_slack = lo - tol, hi + tol
 
         # Pass 1, the plain recursive solution: where it fits the box it is the answer (every
-        # task met in full), and its per-level decompositions serve pass 2.
+        # task met in full), and its per-level decompositions and projectors serve pass 2
+        # (which holds every level, so its P_{k-1} are the same).
         levels, projectors, steps, partials = [], [], [], []
         qdot = np.zeros(n)
         projector = _identity(n)
@@ -184,60 +348,66 @@ class SaturationInNullSpaceSolver(VelocitySolver):
             partials.append(qdot)
             if len(levels) < len(jacs):
                 projector = projector - level[1]
+        sigmas = [lev[3] for lev in levels]
         if ((qdot >= lo_slack) & (qdot <= hi_slack)).all():
-            return self._solution(qdot, lo, hi, steps, [1.0] * count,
-                                  [lev[3] for lev in levels], jacs)
+            return self._solution(qdot, lo, hi, tol, steps, [1.0] * count, [False] * count,
+                                  sigmas, jacs)
 
-        # Pass 2, SNS.  Start from the point of the box nearest to 0: it holds joints past a
-        # limit (box excluding 0) and is where a level that is dropped leaves the command.
-        start = np.minimum(np.maximum(0.0, lo), hi)
-        # From 0, SNS repeats pass 1 for the leading levels whose partial sums fit the box.
+        # Pass 2, SNS, from q_0 = 0.  Where the box holds 0, SNS repeats pass 1 for the
+        # leading levels whose partial sums fit the box.
+        zero_inside = bool((lo_slack <= 0.0).all() and (hi_slack >= 0.0).all())
         done = 0
-        if not start.any():
+        if zero_inside:
             while ((partials[done] >= lo_slack) & (partials[done] <= hi_slack)).all():
                 done += 1  # stops before the last: the last partial does not fit
         scales = [1.0] * done
-        contributions = steps[:done]
-        sigmas = [lev[3] for lev in levels[:done]]
-        qdot = partials[done - 1] if done else start
-        projector = projectors[done]
-        reuse = True  # levels[k] stays valid while no level above was dropped
+        fallbacks = [False] * done
+        contributions = list(steps[:done])
+        qdot = partials[done - 1] if done else np.zeros(n)
         for k in range(done, count):
-            jac, vel = jacs[k], vels[k]
-            level = levels[k] if reuse else _decompose(jac, projector, self.rank_tolerance)
-            sigmas.append(level[3])
-            scale, solved = self._level(jac, vel, projector, qdot, level, lo, hi, tol,
-                                        (lo_slack, hi_slack), k > 0)
+            scale, solved, fallback = self._level(k, jacs[k], vels[k], projectors[k], qdot,
+                                                  levels[k], lo, hi, tol, zero_inside)
             scales.append(scale)
-            if scale > 0.0:
-                contributions.append(solved - qdot)
-                qdot = solved
-                if k + 1 < count:  # only the last level comes without its update
-                    projector = projector - level[1]
-            else:
-                contributions.append(np.zeros(n))
-                reuse = False
-        contributions[0] = contributions[0] + start
-        return self._solution(qdot, lo, hi, contributions, scales, sigmas, jacs)
+            fallbacks.append(fallback)
+            contributions.append(solved - qdot)
+            qdot = solved
+        return self._solution(qdot, lo, hi, tol, contributions, scales, fallbacks, sigmas, jacs)
 
-    def _level(self, jac, vel, projector, qdot, level, lo, hi, tol, slack, below_a_level):
-        # One level of SNS; returns (scale, joint velocities), scale 0 if the level is dropped.
+    def _level(self, k, jac, vel, projector, qdot, level, lo, hi, tol, zero_inside):
+        # One level: (scale, joint velocities, least-squares fallback?).  Greedy SNS from the
+        # first base whose minimum-norm family meets the box; else the exact path.
+        bases = [qdot]
+        if k == 0 and not zero_inside:
+            bases.append(np.minimum(np.maximum(0.0, lo), hi))
+        for base in bases:
+            found = self._greedy(jac, vel, projector, base, level, lo, hi, tol, k > 0)
+            if found is not None:
+                return found[0], found[1], False
+        return self._exact(k, jac, vel, projector, qdot, level, lo, hi, tol)
+
+    def _greedy(self, jac, vel, projector, base, level, lo, hi, tol, below_a_level,
+                start=None):
+        # Greedy SNS from ``base``; ``start`` = (s0, q0), a point of the box with
+        # J q0 = s0 xdot, or None: then None is returned where the first family misses the box
+        # (saturating from there could fix a joint at the bound that works against the task).
         pinv, _, rank, unsaturated = level
         reference = unsaturated[0] if rank else 0.0  # sigma_max of J_k P_{k-1}
         free = projector  # Pbar: range(P_{k-1}) minus the saturated joints' directions
-        base = qdot
-        saturated = np.zeros(qdot.shape[0], dtype=bool)
-        best_scale, best = 0.0, qdot
+        saturated = np.zeros(base.shape[0], dtype=bool)
+        best_scale, best = start if start is not None else (-1.0, None)
+        slack_lo, slack_hi = lo - tol, hi + tol
         while True:
             a = pinv.dot(vel)
             b = base - pinv.dot(jac.dot(base))
             full = a + b
-            out = (full < slack[0]) | (full > slack[1])
+            out = (full < slack_lo) | (full > slack_hi)
             if not out.any():
                 return 1.0, full
             s_min, s_max, exit_scale = _scale_range(a, b, lo, hi, tol)
             if s_min <= s_max and s_max > best_scale:
                 best_scale, best = s_max, a * s_max + b
+            if best is None:
+                return None
             pivots = np.diagonal(free)
             candidates = out & ~saturated & (pivots > MIN_FREEDOM)
             if not candidates.any():
@@ -265,15 +435,62 @@ class SaturationInNullSpaceSolver(VelocitySolver):
                 # saturating more cannot help.
                 break
             pinv = trial[0]
-        return best_scale, best
+        return max(best_scale, 0.0), best
 
-    def _solution(self, qdot, lo, hi, contributions, scales, sigma_lists, jacs):
-        # Clip the last ulp into the box; the correction joins the first contribution, which
-        # already holds the push-back term, so the contributions still add up to qdot.
+    def _exact(self, k, jac, vel, projector, qdot, level, lo, hi, tol):
+        # The level whose minimum-norm families all miss the box (see the module docstring).
+        n = qdot.shape[0]
+        pinv, _, rank, _ = level
+        if rank < jac.shape[0]:
+            # Only range(J_k P_{k-1}) can be reached: compare the tasks' projections onto it.
+            reach = jac.dot(projector).dot(pinv)
+            mat, target = reach.dot(jac), reach.dot(vel)
+        else:
+            mat, target = jac, vel
+        if k == 0:
+            # q_0 = 0 need not be in the box: start from the box's point nearest to it.
+            basis, inside = None, np.minimum(np.maximum(0.0, lo), hi)
+        else:
+            basis, inside = _range_basis(projector), qdot
+        closest = _box_least_squares(mat, target, inside, basis, lo, hi, self.rank_tolerance)
+        reached = mat.dot(closest)
+        miss = target - reached
+        size = 1.0 + float(np.abs(target).max())
+        if float(np.abs(miss).max()) <= REACHED * size:
+            return 1.0, closest, False
+        # What the box allows lies on reached's side of the plane through it normal to miss;
+        # s target is beyond it for every s in [0, 1] where 0 is (by more than rounding).
+        if float(miss.dot(reached)) < -REACHED * size * float(np.abs(miss).max()):
+            return 0.0, closest, True
+        ext_basis = None
+        if basis is not None:
+            ext_basis = np.zeros((n + 1, basis.shape[1] + 1))
+            ext_basis[:n, :-1] = basis
+            ext_basis[n, -1] = 1.0
+        norm2 = float(target.dot(target))
+        s_init = min(max(float(reached.dot(target)) / norm2, 0.0), 1.0) if norm2 > 0 else 0.0
+        ray = _box_least_squares(np.hstack((mat, -target[:, None])), np.zeros(target.shape[0]),
+                                 np.append(closest, s_init), ext_basis, np.append(lo, 0.0),
+                                 np.append(hi, 1.0), self.rank_tolerance)
+        q0, s0 = ray[:n], float(ray[n])
+        if float(np.abs(mat.dot(q0) - s0 * target).max()) > REACHED * size:
+            return 0.0, closest, True
+        scale, solved = self._greedy(jac, vel, projector, q0, level, lo, hi, tol, k > 0,
+                                     (s0, q0))
+        return scale, solved, False
+
+    def _solution(self, qdot, lo, hi, tol, contributions, scales, fallbacks, sigma_lists, jacs):
+        # Every point the levels produce is inside the box up to the slack ``tol``: clip that
+        # rounding, and refuse anything further out (a defect, not rounding).  The correction
+        # joins the first contribution, so the contributions still add up to qdot.
         clipped = np.minimum(np.maximum(qdot, lo), hi)
+        excess = float(np.abs(clipped - qdot).max()) if qdot.size else 0.0
+        if not excess <= 2.0 * tol:
+            raise FloatingPointError(f'SNS command {qdot.tolist()} is {excess:.3g} rad/s outside '
+                                     'the box: a solver defect')
         contributions = list(contributions)
         contributions[0] = contributions[0] + (clipped - qdot)
         sigmas = tuple(_min_singular(s, j.shape[0]) for s, j in zip(sigma_lists, jacs))
-        return VelocitySolution(clipped, sigmas, (0.0,) * len(jacs),
-                                min(sigmas) <= self.rank_tolerance, tuple(scales),
-                                tuple(contributions))
+        return SaturationSolution(clipped, sigmas, (0.0,) * len(jacs),
+                                  min(sigmas) <= self.rank_tolerance, tuple(scales),
+                                  tuple(contributions), tuple(fallbacks))
