@@ -1,7 +1,8 @@
 """The control law under joint limits: each saturation against a box computed by hand.
 
 Oracles: eq. (4) written with ``numpy.linalg.pinv``, and the position-limit box of the next
-period, (min - q) / T <= qdot <= (max - q) / T intersected with the speed limit, by hand.
+period, (min - q) / T <= qdot <= (max - q) / T intersected with the speed limit, by hand.  For
+``sns`` the law clips nothing, so its box checks see the solver's command as it is.
 """
 
 import math
@@ -10,7 +11,8 @@ from hypothesis import assume, given, settings, strategies as st
 import numpy as np
 import pytest
 
-from robotics2_ros.core.control_law import ControlSettings, OK, SATURATED, TaskPriorityControlLaw
+from robotics2_ros.core.control_law import (
+    ControlSettings, HELD, OK, SATURATED, TaskPriorityControlLaw)
 from robotics2_ros.core.joint_limits import JointLimits
 from robotics2_ros.core.planar_arm import PlanarArm
 from robotics2_ros.core.tasks import ee_and_height_tasks, make_task, TaskStack
@@ -70,18 +72,37 @@ def test_uniform_is_eq4_scaled_by_the_largest_factor_that_fits(q, v, ydot):
     assert command.status == (OK if min(factors) >= 1.0 else SATURATED)
 
 
+# Joint 2 inside its range (the box holds 0) or up to 0.15 rad past either limit: its box then
+# excludes 0 ((HIGH - q) / T < 0 <= ... or the mirror), and stays within the speed limit.
+any_configurations = st.tuples(
+    st.floats(-math.pi, math.pi),
+    st.one_of(st.floats(LOW + 1e-3, HIGH - 1e-3), st.floats(HIGH + 1e-3, HIGH + 0.15),
+              st.floats(LOW - 0.15, LOW - 1e-3)),
+    st.floats(-math.pi, math.pi)).map(np.array)
+
+
 @settings(max_examples=200, deadline=None)
-@given(configurations, velocities, st.floats(-0.5, 0.5))
-def test_sns_stays_in_the_hand_box_and_keeps_the_primary_direction(q, v, ydot):
-    full = eq4(q, v, ydot)  # away from singularities, where the primary task is feasible
+@given(any_configurations, velocities, st.floats(-0.5, 0.5))
+def test_sns_stays_in_the_hand_box_and_meets_each_level_as_a_nonnegative_multiple(q, v, ydot):
+    full = eq4(q, v, ydot)  # away from singularities
     command = law('sns').compute(q, [v, np.array([ydot])], [None, None])
+    # A held (zero) command would pass the box checks wherever the box holds 0.
+    assert command.status != HELD, command.message
     lower, upper = hand_box(q)
-    assert np.all(command.qdot >= lower - 1e-9) and np.all(command.qdot <= upper + 1e-9)
-    # The primary task is realised as s1 v with the published scale s1 (strict priority).
-    j1, _ = STACK.jacobians(q)
-    np.testing.assert_allclose(j1 @ command.qdot, command.level_scales[0] * v, atol=1e-9)
+    # Exactly: the law clips nothing for sns, the solver only its own rounding.
+    assert np.all(command.qdot >= lower) and np.all(command.qdot <= upper)
+    # Each level is s_k times its task (s_k >= 0; strict priority), unless no s >= 0 fits.
+    fallback = command.solution.least_squares
+    for k, (jac, x) in enumerate(zip(STACK.jacobians(q), (v, np.array([ydot])))):
+        scale = command.level_scales[k]
+        if fallback[k]:
+            assert scale == 0.0
+        else:
+            assert 0.0 <= scale <= 1.0
+            np.testing.assert_allclose(jac @ command.qdot, scale * x, atol=1e-9)
     if np.all(full <= upper) and np.all(full >= lower):
         np.testing.assert_allclose(command.qdot, full, atol=1e-9)
+        assert command.level_scales == (1.0, 1.0) and command.status == OK
 
 
 def test_a_longer_measured_period_tightens_the_position_bound():

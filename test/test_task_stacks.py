@@ -7,7 +7,7 @@ augmented Jacobians (Siciliano-Slotine), never the code under test.
 
 import math
 
-from hypothesis import assume, given, settings, strategies as st
+from hypothesis import assume, event, given, settings, strategies as st
 import numpy as np
 import pytest
 
@@ -94,23 +94,48 @@ def test_the_default_stack_is_the_exercise_and_other_stacks_are_not():
                                   make_task(arm, 'h', 'position_x', 2)])
 
 
+def singular_values_by_level(jacobians):
+    """Every singular value of each J_k P_{k-1} and of each augmented J_A,k (numpy, by pinv)."""
+    n = jacobians[0].shape[1]
+    projector, values = np.eye(n), []
+    for k, jac in enumerate(jacobians):
+        values.extend(np.linalg.svd(jac @ projector, compute_uv=False))
+        augmented = np.vstack(jacobians[:k + 1])
+        values.extend(np.linalg.svd(augmented, compute_uv=False))
+        projector = np.eye(n) - np.linalg.pinv(augmented) @ augmented
+    return values
+
+
 @settings(max_examples=300, deadline=None)
 @given(stacks())
-def test_recursive_solution_equals_the_direct_construction(problem):
+def test_recursive_solution_equals_the_direct_construction_feasible_or_not(problem):
     stack, q, velocities = problem
     jacobians = stack.jacobians(q)
-    # Away from singular levels, where the two truncation rules (absolute 1e-9 here, pinv's
-    # relative rcond there) cannot disagree.
-    assume(sum(stack.dims) <= stack.arm.num_joints)
-    report = analyze_levels(jacobians)
-    assume(min(report.sigma_projected) > 1e-2)
-    expected = direct_recursive(jacobians, velocities)
+    n = stack.arm.num_joints
+    # Any stack: more task rows than joints, conflicting or repeated levels.  Left out only
+    # where a singular value is neither clearly kept nor clearly cut (1e-12 .. 1e-2), where
+    # the rank decision is rounding (the two sides cut at the same 1e-9 but see different
+    # rounding there).
+    assume(all(s > 1e-2 or s < 1e-12 for s in singular_values_by_level(jacobians)))
+    expected = direct_recursive(jacobians, velocities, tol=1e-9)
     got = RecursiveTaskPrioritySolver().solve(jacobians, velocities)
-    np.testing.assert_allclose(got.qdot, expected, atol=1e-9)
-    np.testing.assert_allclose(sum(got.contributions), got.qdot, atol=1e-12)
-    # Strict priorities: every level of a feasible stack is met exactly.
-    for jac, vel in zip(jacobians, velocities):
-        np.testing.assert_allclose(jac @ got.qdot, vel, atol=1e-9)
+    size = 1.0 + float(np.max(np.abs(expected)))
+    np.testing.assert_allclose(got.qdot, expected, atol=1e-9 * size)
+    projector = np.eye(n)
+    for k, (jac, vel) in enumerate(zip(jacobians, velocities)):
+        projected = jac @ projector
+        residual = jac @ got.qdot - vel
+        if np.linalg.svd(projected, compute_uv=False).min() > 1e-2 and jac.shape[0] <= n:
+            event('level met exactly')
+            # A level with the freedom for it is met exactly whatever the others ask.
+            np.testing.assert_allclose(residual, 0.0, atol=1e-9 * size)
+        else:
+            event('level in least squares')
+            # One without: its error is the least the levels above leave possible (normal
+            # equations of min |J_k qdot - xdot_k| over the motions that keep them).
+            np.testing.assert_allclose(projected.T @ residual, 0.0, atol=1e-9 * size)
+        augmented = np.vstack(jacobians[:k + 1])
+        projector = np.eye(n) - np.linalg.pinv(augmented) @ augmented
 
 
 @settings(max_examples=100, deadline=None)

@@ -249,20 +249,24 @@ class TaskPriorityControlLaw:
                              f'{solution.qdot.tolist()}', jacobians)
         if not self.settings.joint_limits:
             # The symmetric box of joint_velocity_limit: a command that was not scaled is in
-            # it; scaling by limit / peak can land one ulp above the limit: never send that.
-            if min(scales) < 1.0:
+            # it; scaling by limit / peak can land one ulp above the limit: never send that
+            # (SNS solves inside the box: nothing to clip).
+            if min(scales) < 1.0 and method != 'sns':
                 limit = self.settings.joint_velocity_limit
                 qdot = np.clip(qdot, -limit, limit)
             status = SATURATED if min(scales) < 1.0 else OK
             return ControlCommand(qdot, tuple(velocities), tuple(scales), status, '',
                                   solution, tuple(jacobians))
+        if method == 'sns':
+            # SNS solves inside the box, with or without zero in it (it refuses a command
+            # outside by more than rounding): nothing is clipped here, so a box defect shows.
+            status = SATURATED if min(scales) < 1.0 else OK
+            return ControlCommand(qdot, tuple(velocities), tuple(scales), status, '', solution,
+                                  tuple(jacobians))
         # The last ulp of a scaling, and a box that does not hold zero, are clipped here.
         bounded = np.minimum(np.maximum(qdot, lower), upper)
         clipped = bool((bounded != qdot).any())
-        if clipped and min(scales) >= 1.0 and method == 'sns':
-            # Only a box without zero makes SNS clip more than an ulp: say it was bounded.
-            scales = tuple(min(s, 1.0 - 1e-12) for s in scales)
-        status = SATURATED if min(scales) < 1.0 or (clipped and method != 'sns') else OK
+        status = SATURATED if min(scales) < 1.0 or clipped else OK
         return ControlCommand(bounded, tuple(velocities), tuple(scales), status, '', solution,
                               tuple(jacobians))
 

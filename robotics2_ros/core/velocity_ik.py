@@ -348,12 +348,14 @@ def _level_pseudoinverse(mat: np.ndarray, tol: float):
             half_gap = math.hypot(0.5 * (a - c), b)
             largest = 0.5 * (a + c) + half_gap
             det = a * c - b * b
-            if largest > 0.0 and det > GRAM_CONDITION_FLOOR * largest * largest:
+            # sigma_min^2 = det / largest: the relative condition and, as the SVD would, the
+            # absolute rank tolerance (a level left no freedom is rounding, ~1e-16, both ways).
+            if det > GRAM_CONDITION_FLOOR * largest * largest and det > tol * tol * largest > 0:
                 inverse = np.array(((c, -b), (-b, a))) / det
                 return mat.T.dot(inverse), math.sqrt(det / largest), True
         else:
             eig = np.linalg.eigvalsh(gram)
-            if eig[-1] > 0.0 and eig[0] > GRAM_CONDITION_FLOOR * eig[-1]:
+            if eig[0] > GRAM_CONDITION_FLOOR * eig[-1] and eig[0] > tol * tol:
                 return mat.T.dot(np.linalg.inv(gram)), math.sqrt(eig[0]), True
     inv, s = pseudoinverse(mat, tol)
     return inv, _min_singular(s, rows), False
