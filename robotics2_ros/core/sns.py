@@ -34,8 +34,9 @@ What every level guarantees, for any box (with or without 0 in it):
 
 The first trial of a level is the minimum-norm family from q_{k-1}: at level 1 from 0, so s_1
 is never below the factor that scales J_1# xdot_1 into the box, where one exists.  Where that
-family misses the box for every s in [0, 1] (it can only when the box excludes 0), the level
-first tries the family from the point of the box nearest 0, and else takes the exact path:
+family misses the box for every s in [0, 1] (at level 1 only a box without 0 can make it; below,
+also the point the levels above chose), level 1 first tries the family from the point of the
+box nearest 0, and every level then takes the exact path:
 a bounded least-squares solve (``_box_least_squares``: an active-set method on the joints at
 their bounds) of min |J_k qdot - xdot_k|; where it reaches xdot_k, s_k = 1; where the closest
 task velocity y it reaches certifies that no s v fits (the hyperplane through y normal to
