@@ -229,59 +229,91 @@ def _box_least_squares(mat, target, x, basis, lo, hi, tol):
     """
     x = np.array(x, dtype=float)
     size = x.shape[0]
-    at = np.zeros(size, dtype=np.int8)  # -1 at lower, +1 at upper, 0 free
+    lows, highs = lo.tolist(), hi.tolist()
+    at = [0] * size  # -1 at lower, +1 at upper, 0 free
     free = basis
+    # Per joint the logic runs on Python floats: these matrices are a few joints wide, where
+    # each numpy call costs more than the arithmetic it does.
     for _ in range(4 * size + 8):
+        loose = [j for j in range(size) if not at[j]]
+        moves = None
         if basis is None:
-            loose = at == 0
-            step = np.zeros(size)
-            if loose.any():
-                step[loose] = _factor(mat[:, loose], tol, with_drop=False)[0].dot(
-                    target - mat.dot(x))
-            moving = loose & (step != 0.0)
+            if loose:
+                sub = _pinv(mat[:, loose], tol).dot(target - mat.dot(x)).tolist()
+                moves = list(zip(loose, sub))
         elif free.shape[1]:
-            step = free.dot(_factor(mat.dot(free), tol, with_drop=False)[0].dot(
-                target - mat.dot(x)))
+            step = free.dot(_pinv(mat.dot(free), tol).dot(target - mat.dot(x)))
             # A joint whose row of the free basis is rounding (it moves with the fixed joints
             # only) neither stops a step nor gets fixed: that would remove a real direction.
-            moving = (at == 0) & (step != 0.0) & (np.einsum('ij,ij->i', free, free) > ROW_NOISE)
-        else:
-            step, moving = None, None
-        if moving is not None and moving.any():
-            d = np.where(moving, step, 1.0)
-            room = np.where(d > 0.0, hi - x, lo - x) / d
-            room[~moving] = np.inf
-            joint = int(np.argmin(room))
-            alpha = max(float(room[joint]), 0.0)
-            if alpha < 1.0:
+            reach = np.einsum('ij,ij->i', free, free).tolist()
+            moves = [(j, d) for j, d in zip(loose, step[loose].tolist()) if reach[j] > ROW_NOISE]
+        if moves:
+            xs = x.tolist()
+            alpha, stopped = 1.0, []
+            for joint, d in moves:
+                if d == 0.0:
+                    continue
+                room = max(((highs[joint] if d > 0.0 else lows[joint]) - xs[joint]) / d, 0.0)
+                if room < alpha:
+                    alpha, stopped = room, [(joint, d)]
+                elif room == alpha < 1.0:
+                    stopped.append((joint, d))
+            if basis is None:
+                step = np.zeros(size)
+                step[[j for j, _ in moves]] = [d for _, d in moves]
+            if stopped:
+                # Every joint the step stops at (several where x sits on a corner: the others
+                # would each cost a step of length 0) is fixed at the bound it is pushed past.
                 x += alpha * step
-                at[joint] = 1 if step[joint] > 0.0 else -1
-                x[joint] = hi[joint] if at[joint] > 0 else lo[joint]
-                if basis is not None:
-                    free = _fix(free, joint)
+                for joint, d in stopped:
+                    if basis is not None:
+                        if float(free[joint].dot(free[joint])) <= ROW_NOISE:
+                            continue  # fixed already by the joints fixed before it
+                        free = _fix(free, joint)
+                    at[joint] = 1 if d > 0.0 else -1
+                    x[joint] = highs[joint] if d > 0.0 else lows[joint]
                 continue
             x += step
-        held = np.flatnonzero(at)
-        if not held.size:
+        held = [j for j in range(size) if at[j]]
+        if not held:
             return x
         # KKT at the free motion's optimum: basis^T (gradient + sum mu_j e_j) = 0; a bound holds
         # the optimum back where mu_j points out of the box (mu_j >= 0 at upper, <= 0 at lower).
         gradient = mat.T.dot(mat.dot(x) - target)
         if basis is None:
-            mu = -gradient[held]
+            mu = (-gradient[held]).tolist()
         else:
-            mu = -_factor(basis[held], 1e-10, with_drop=False)[0].T.dot(basis.T.dot(gradient))
-        pull = at[held] * mu
-        worst = int(np.argmin(pull))
-        if pull[worst] >= -1e-12 * (1.0 + float(np.abs(gradient).max())):
+            mu = (-_pinv(basis[held], 1e-10).T.dot(basis.T.dot(gradient))).tolist()
+        pull, worst = min((at[j] * m, j) for j, m in zip(held, mu))
+        if pull >= -1e-12 * (1.0 + float(np.abs(gradient).max())):
             break
-        at[held[worst]] = 0
+        at[worst] = 0
         if basis is not None:
             free = basis
-            for joint in np.flatnonzero(at):
-                free = _fix(free, joint)
+            for joint in held:
+                if at[joint]:
+                    free = _fix(free, joint)
     # The joints at a bound sit on it (their rows of the free motion are rounding).
-    return np.where(at > 0, hi, np.where(at < 0, lo, x))
+    for joint in range(size):
+        if at[joint]:
+            x[joint] = highs[joint] if at[joint] > 0 else lows[joint]
+    return x
+
+
+def _pinv(mat, tol):
+    # The pseudoinverse alone (singular values at or below tol cut), the cheap forms first.
+    rows, cols = mat.shape
+    if rows == 1 or cols == 1:
+        g = float(np.einsum('ij,ij->', mat, mat))
+        return mat.T / g if g > tol * tol else np.zeros((cols, rows))
+    if rows == 2:
+        (a, b), (_, c) = mat.dot(mat.T).tolist()
+        largest = 0.5 * (a + c) + math.hypot(0.5 * (a - c), b)
+        det = a * c - b * b
+        # As in _factor: sigma_min^2 = det / largest, relative and absolute tolerance.
+        if det > GRAM_CONDITION_FLOOR * largest * largest and det > tol * tol * largest > 0.0:
+            return mat.T.dot(np.array(((c / det, -b / det), (-b / det, a / det))))
+    return _factor(mat, tol, with_drop=False)[0]
 
 
 def _range_basis(projector):
