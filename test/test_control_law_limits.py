@@ -40,10 +40,10 @@ def hand_box(q):
     return lower, upper
 
 
-def law(method, saturation='uniform'):
+def law(method, saturation='uniform', recover=False):
     return TaskPriorityControlLaw(STACK, ControlSettings(
         method=method, saturation=saturation, joint_velocity_limit=SPEED, joint_limits=LIMITS,
-        command_lifetime=T))
+        command_lifetime=T, recover_into_limits=recover))
 
 
 configurations = st.tuples(st.floats(-math.pi, math.pi), st.floats(LOW + 1e-3, HIGH - 1e-3),
@@ -85,7 +85,9 @@ any_configurations = st.tuples(
 @given(any_configurations, velocities, st.floats(-0.5, 0.5))
 def test_sns_stays_in_the_hand_box_and_meets_each_level_as_a_nonnegative_multiple(q, v, ydot):
     full = eq4(q, v, ydot)  # away from singularities
-    command = law('sns').compute(q, [v, np.array([ydot])], [None, None])
+    # recover_into_limits: past a limit the box is the hand box's return within one period
+    # (it excludes 0).
+    command = law('sns', recover=True).compute(q, [v, np.array([ydot])], [None, None])
     # A held (zero) command would pass the box checks wherever the box holds 0.
     assert command.status != HELD, command.message
     lower, upper = hand_box(q)
