@@ -159,3 +159,14 @@ def test_the_box_is_taken_where_the_plant_is_when_the_command_goes_out():
     aged = one.compute(q, [np.array([5.0])], [None], velocity, state_age=0.1)
     assert fresh.qdot[1] == pytest.approx(0.05 / T)
     assert aged.qdot[1] == pytest.approx((0.05 - 0.2 * 0.1) / T)
+
+
+def test_without_a_desired_input_a_joint_past_its_limit_moves_only_if_recovery_is_asked():
+    # joint2 0.05 rad past max, nothing desired: no motion unless recover_into_limits.
+    q = np.array([0.2, HIGH + 0.05, -0.3])
+    for method in ('sns', 'task_priority'):
+        still = law(method).compute(q, [None, None], [None, None])
+        assert not still.qdot.any(), (method, still.qdot)
+        back = law(method, 'clamp', recover=True).compute(q, [None, None], [None, None])
+        # Back within one lifetime at least: (0.9 - 0.95) / 0.1 = -0.5 rad/s.
+        assert back.qdot[1] <= -0.5 + 1e-12, (method, back.qdot)

@@ -324,7 +324,9 @@ class TaskPriorityControlLaw:
             changed = clamped != asked
             factor = 1.0
             if changed.any():
-                kept = np.abs(clamped[changed]) / np.abs(asked[changed])
+                # A joint asked to hold and moved by the box (past a limit) kept nothing.
+                asked_speed = np.abs(asked[changed])
+                kept = np.abs(clamped[changed]) / np.where(asked_speed > 0.0, asked_speed, np.inf)
                 factor = float(np.clip(kept.min(), 0.0, 1.0 - 1e-12))
             return clamped, (factor,) * levels
         if self.settings.joint_limits:
