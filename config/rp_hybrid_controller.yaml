@@ -21,5 +21,8 @@
     force_integral_gain: 20.0
     force_integral_limit: 20.0  # [N] bound on the integral correction
     effort_limits: [20.0, 50.0] # max |tau1| [N m], |f2| [N]; clamped and reported
-    command_timeout: 0.1        # [s] older inputs count as absent (v_d, lambda_d -> 0)
+    command_timeout: 0.1        # [s] older inputs are stale (receipt time)
+    stale_input: halt           # halt (v_d = 0, lambda_d = 0, no y_r, integral held) | zero_task
+    watchdog_rate_hz: 20.0      # [Hz] zero efforts while joint_states are missing
     diagnostics_rate_hz: 1.0    # [Hz]
+    executor: single_threaded   # events is refused (message info: see the node's docstring)

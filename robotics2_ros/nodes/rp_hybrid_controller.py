@@ -8,20 +8,38 @@ rp_simulator listens to) and the labelled ``hybrid_control_state`` for plots.
 
 Inputs (std_msgs/Float64 unless said): ``line_velocity_desired`` (v_d [m/s], the desired
 ``ydot`` of the end-effector along the line, ``y = q2 sin q1``), ``line_position_reference``
-(y_r [m], optional: position feedback while fresh), ``contact_force_desired`` (lambda_d [N],
+(y_r [m], optional: position feedback while fresh; between two samples the reference moves on
+at v_d), ``contact_force_desired`` (lambda_d [N],
 the force of the line on the end-effector along +x0, rp_simulator's sign: pressing is < 0),
 ``constraint_state`` (Float64MultiArray, its ``lambda`` entry is the measured multiplier of the
 force feedback: paired with the joint_states the simulator published on the same tick, by
 their source timestamps, and so with the state and the effort ``u`` of that tick, it gives the
 model's force error ``lambda_m - lambda^(q, qdot, u)``, integrated once per measurement).
 
-Safety rules: an input older than ``command_timeout`` (by receipt time) counts as absent:
-velocity and force 0, no position feedback, the force integral held. Non-finite desired values
-are dropped with a throttled warning that names them; huge finite ones give an effort clamped
-to ``effort_limits``, reported (``saturated`` in ``hybrid_control_state``, WARN on
-/diagnostics). A ``joint_states`` the node cannot use (wrong lengths or names, non-finite, no
-velocities, ``|q1|`` outside the domain) is answered with zero effort and a throttled error
-saying why; so is whatever the law cannot answer. A zero effort goes out on shutdown.
+Safety rules (``robotics2_ros.ros.input_freshness``, the rule of task_priority_controller):
+every input (v_d, y_r, lambda_d, and constraint_state while ``force_integral_gain > 0``) older
+than ``command_timeout`` by receipt time is stale.  With ``stale_input: halt`` (default) one
+stale input halts the whole command: the law is computed with v_d = 0, lambda_d = 0, no position
+reference and the force integral held (gravity compensated, no sliding, no pressing; status
+``halted`` in ``hybrid_control_state``, a throttled warning and a /diagnostics WARN naming the
+stale inputs and their ages); ``zero_task`` lets only the stale input count as absent (v_d or
+lambda_d 0, no position feedback, or the integral held), the others served.  An input never
+published counts as absent (v_d and lambda_d 0, no position feedback).  A stall of this
+process (a timer and the joint_states callback watch for it) does not age its inputs.
+Non-finite desired values are dropped with a throttled warning that names them; huge finite
+ones give an effort clamped to ``effort_limits``, reported (``saturated`` in
+``hybrid_control_state``, WARN on /diagnostics). A ``joint_states`` the node cannot use (wrong
+lengths or names, non-finite, no velocities, ``|q1|`` outside the domain) is answered with zero
+effort and a throttled error saying why; so is whatever the law cannot answer.  While
+joint_states are missing for longer than ``command_timeout`` (a stall of this process does not
+count) a watchdog sends zero effort at ``watchdog_rate_hz``, the plant's own command timeout
+answer, sooner: without a state there is nothing to compensate gravity with.  A zero effort
+goes out on shutdown.
+
+Executor: rclpy Jazzy's EventsExecutor cannot call a subscription callback that takes the
+message info (``SystemError: null argument to internal routine``), and the pairing of
+constraint_state with joint_states needs their source timestamps: ``executor`` defaults to
+single_threaded here and ``events`` is refused at start-up (exit 2).
 """
 
 import math
@@ -36,20 +54,29 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from robotics2_ros.core.rp_hybrid_control import (
     HELD, HybridForceMotionLaw, HybridSettings, SATURATED)
+from robotics2_ros.ros.control_timing import StallClock
 from robotics2_ros.ros.conversions import (
     diagnostic_status, float64_array, InputError, JointStateReader, read_finite)
+from robotics2_ros.ros.input_freshness import InputFreshness, STALE_INPUT_POLICIES
 from robotics2_ros.ros.parameters import ConfigurationError, declare_parameters, ParameterSpec
 from robotics2_ros.ros.rp_parameters import build_model, RP_JOINT_NAMES, rp_model_specs
 from robotics2_ros.ros.runtime import (
-    create_publisher, create_side_subscription, main_for, ThrottledLog)
+    create_publisher, create_side_subscription, EXECUTORS, main_for, ThrottledLog)
 
 QOS_DEPTH = 10
+#: The command of a stale input under ``stale_input: halt``: gravity compensated, no sliding,
+#: no pressing (the law's answer to v_d = 0, lambda_d = 0, no position reference).
+HALTED = 'halted'
 #: Entries of ``hybrid_control_state``; NaN marks an absent one (no fresh position reference
-#: or measured lambda). ``status``: 0 ok, 1 saturated, 2 held at zero.
+#: or measured lambda). ``status``: 0 ok, 1 saturated, 2 held at zero, 3 halted (a stale input).
 STATE_LABELS = ('y', 'ydot', 'y_reference', 'ydot_desired', 'y_error', 'ydot_error',
                 'lambda_desired', 'lambda_command', 'lambda_measured', 'force_integral',
                 'tau1', 'f2', 'status')
-STATUS_CODES = {'ok': 0.0, SATURATED: 1.0, HELD: 2.0}
+STATUS_CODES = {'ok': 0.0, SATURATED: 1.0, HELD: 2.0, HALTED: 3.0}
+#: The inputs judged by the freshness rule, in this order.
+INPUTS = ('line_velocity_desired', 'line_position_reference', 'contact_force_desired',
+          'constraint_state')
+VELOCITY, POSITION, FORCE, MEASURED = range(len(INPUTS))
 #: Where ``lambda`` sits in an unlabelled constraint_state (rp_simulator's layout).
 LAMBDA_INDEX = 2
 #: A constraint_state and a joint_states whose source timestamps are this close [ns] are of the
@@ -58,6 +85,16 @@ PAIRING_WINDOW_NS = 500_000
 #: Longest time step [s] the force integral takes at once: after a stall (a loaded machine,
 #: a paused simulator) the error of one measurement must not count for the whole gap.
 MAX_INTEGRATION_STEP = 0.02
+
+
+def _refuse_events(choice):
+    if choice == 'events':
+        return ("rclpy Jazzy's EventsExecutor cannot call a subscription callback that takes "
+                'the message info (SystemError: null argument to internal routine), and '
+                'this node pairs constraint_state with joint_states by their source '
+                'timestamps: use single_threaded')
+    return None
+
 
 PARAMETERS = rp_model_specs() + [
     ParameterSpec('velocity_gain', 20.0, 'kd, feedback gain on v_d - ydot along the line',
@@ -76,11 +113,26 @@ PARAMETERS = rp_model_specs() + [
                   'clamped and reported',
                   unit='N m, N', low=0.0, low_open=True, high=100000.0, length=2),
     ParameterSpec('command_timeout', 0.1,
-                  'a desired value or measured lambda older than this counts as absent '
-                  '(velocity and force 0, no position feedback, integral held)', unit='s',
-                  low=0.0, low_open=True, high=10.0),
+                  'inputs older than this (by receipt) are stale: line_velocity_desired, '
+                  'line_position_reference, contact_force_desired, and constraint_state while '
+                  'force_integral_gain > 0; joint_states missing this long start the watchdog',
+                  unit='s', low=0.0, low_open=True, high=10.0),
+    ParameterSpec('stale_input', 'halt',
+                  'what a stale input does: halt (the whole command halted: v_d = 0, lambda_d '
+                  '= 0, no position reference, the force integral held) or zero_task (only the '
+                  'stale input counts as absent, the others served)',
+                  choices=STALE_INPUT_POLICIES),
+    ParameterSpec('watchdog_rate_hz', 20.0,
+                  'rate at which zero efforts are sent while joint_states are missing (a stall '
+                  'of the node itself does not count)', unit='Hz',
+                  low=0.0, low_open=True, high=1000.0),
     ParameterSpec('diagnostics_rate_hz', 1.0, 'rate of /diagnostics updates', unit='Hz',
                   low=0.0, low_open=True, high=100.0),
+    ParameterSpec('executor', 'single_threaded',
+                  "rclpy executor: single_threaded (rclpy's SingleThreadedExecutor); events "
+                  "is refused: rclpy Jazzy's EventsExecutor cannot call the callbacks that "
+                  'take the message info, which pairs constraint_state with joint_states',
+                  choices=EXECUTORS, read_only=True, check_fn=_refuse_events),
 ]
 
 
@@ -93,20 +145,9 @@ def hybrid_settings(params: dict) -> HybridSettings:
                           effort_limits=tuple(params['effort_limits']))
 
 
-class _Latest:
-    """Latest value of an input and its receipt time (monotonic)."""
-
-    def __init__(self):
-        self.value = None
-        self.received = -math.inf
-
-    def set(self, value):
-        self.value = value
-        self.received = time.monotonic()
-
-    def get(self, timeout, now):
-        """Return the value if younger than ``timeout`` [s], else None."""
-        return self.value if now - self.received <= timeout else None
+def _describe(stale) -> str:
+    """'line_velocity_desired (0.35 s old)' for (name, age [s]) pairs, as the rule says it."""
+    return ', '.join(f'{n} ({a:.3g} s old)' for n, a in stale)
 
 
 def _source_stamp(info):
@@ -128,59 +169,69 @@ class RPHybridController(Node):
             raise ConfigurationError(f'model parameters refused: {err}') from err
         self.reader = JointStateReader(RP_JOINT_NAMES)
         self.log = ThrottledLog(self.get_logger())
-        self.velocity = _Latest()
-        self.position = _Latest()
-        self.force = _Latest()
-        self.measured = _Latest()
+        self.freshness = InputFreshness(INPUTS, p['command_timeout'], p['stale_input'])
         self.integral = 0.0
-        self.last_state_time = None
+        self.last_joint_states = -math.inf  # monotonic receipt time [s] of the last one
+        self.watchdog_active = False
         self.last_integration = None  # monotonic time of the last integral update
         self.last_plant = None  # (source stamp [ns], (q, qdot, applied effort)) of joint_states
         self.last_lambda = None  # (source stamp [ns], lambda [N]) of constraint_state, unpaired
         self.pending_error = None  # model force error [N] of a measurement not yet integrated
         self.last_command = None
+        self.last_status = None
+        self.stale = ()  # (name, age [s]) of the inputs stale at the last command
         self.problem = None  # why the last joint_states got zero effort, or None
 
         self.pub_effort = create_publisher(self, Float64MultiArray, 'effort_commands')
         self.pub_state = create_publisher(self, Float64MultiArray, 'hybrid_control_state')
         self.pub_diag = create_publisher(self, DiagnosticArray, '/diagnostics')
+        # Two-argument callbacks: rclpy passes the message info (source timestamp) too.
         self.create_subscription(JointState, 'joint_states',
                                  lambda msg, info: self._on_joint_states(msg, info), QOS_DEPTH)
-        create_side_subscription(self, Float64, 'line_velocity_desired',
-                                 lambda m: self._on_scalar(m, self.velocity,
-                                                           'line_velocity_desired'))
-        create_side_subscription(self, Float64, 'line_position_reference',
-                                 lambda m: self._on_scalar(m, self.position,
-                                                           'line_position_reference'))
-        create_side_subscription(self, Float64, 'contact_force_desired',
-                                 lambda m: self._on_scalar(m, self.force,
-                                                           'contact_force_desired'))
-        # Two-argument callbacks: rclpy passes the message info (source timestamp) too.
+        for index in (VELOCITY, POSITION, FORCE):
+            create_side_subscription(self, Float64, INPUTS[index],
+                                     lambda m, k=index: self._on_scalar(m, k))
         create_side_subscription(self, Float64MultiArray, 'constraint_state',
                                  lambda msg, info: self._on_constraint_state(msg, info))
+        self.watchdog = self.create_timer(1.0 / p['watchdog_rate_hz'], self._on_watchdog)
+        self.stall_clock = StallClock(1.0 / p['watchdog_rate_hz'], time.monotonic())
         self.diag_timer = self.create_timer(1.0 / p['diagnostics_rate_hz'],
                                             self._publish_diagnostics)
         self.get_logger().info(
             f'rp hybrid controller ready: k = {p["line_x"]:g} m, kd = '
             f'{p["velocity_gain"]:g} 1/s, kp = {p["position_gain"]:g} 1/s^2, ki = '
-            f'{p["force_integral_gain"]:g} 1/s, limits {list(p["effort_limits"])}')
+            f'{p["force_integral_gain"]:g} 1/s, limits {list(p["effort_limits"])}, command '
+            f'timeout {p["command_timeout"]:g} s, stale input: {p["stale_input"]}, executor '
+            f'{p["executor"]}')
 
     def _on_parameters_set(self, names):
         if names & {'velocity_gain', 'position_gain', 'force_integral_gain',
                      'force_integral_limit', 'effort_limits'}:
             self.law = self.law.with_settings(hybrid_settings(self.params))
+        if names & {'command_timeout', 'stale_input'}:
+            self.freshness.timeout = self.params['command_timeout']
+            self.freshness.policy = self.params['stale_input']
+        if 'watchdog_rate_hz' in names:
+            self.watchdog.timer_period_ns = int(1e9 / self.params['watchdog_rate_hz'])
+            self.stall_clock.period = 1.0 / self.params['watchdog_rate_hz']
         if 'diagnostics_rate_hz' in names:
             self.diag_timer.timer_period_ns = int(1e9 / self.params['diagnostics_rate_hz'])
 
     # Inputs -------------------------------------------------------------------------------
 
-    def _on_scalar(self, msg, slot, topic):
+    def _receive(self, index, value):
+        # Unstamped (Float64, Float64MultiArray): judged by receipt time only.
+        self.freshness.receive(index, value, time.monotonic(),
+                               self.get_clock().now().nanoseconds)
+
+    def _on_scalar(self, msg, index):
+        topic = INPUTS[index]
         try:
             (value,) = read_finite((msg.data,), topic)
         except InputError as err:
             self.log.warn(f'{topic} dropped: {err}', key=topic)
             return
-        slot.set(float(value))
+        self._receive(index, float(value))
 
     def _pair(self):
         """Turn a joint_states and a constraint_state of the same tick into a force error."""
@@ -204,7 +255,7 @@ class RPHybridController(Node):
         except InputError as err:
             self.log.warn(f'constraint_state dropped: {err}', key='constraint_state')
             return
-        self.measured.set(float(lam))
+        self._receive(MEASURED, float(lam))
         # lambda is the plant's at the state and under the effort of the joint_states of the
         # same tick, which may arrive before or after it (or be lost: then it is not used).
         self.last_lambda = (_source_stamp(info), float(lam))
@@ -221,6 +272,12 @@ class RPHybridController(Node):
         self.pub_effort.publish(float64_array((0.0, 0.0)))
 
     def _on_joint_states(self, msg, info=None):
+        mono = time.monotonic()
+        # A joint_states queued during a stall of this process may be served before the
+        # watchdog timer notices the stall: look here too.
+        self._discount_stall(mono)
+        self.last_joint_states = mono
+        self.watchdog_active = False
         try:
             q, qdot = self.reader.read(msg)
         except InputError as err:
@@ -229,31 +286,50 @@ class RPHybridController(Node):
         if qdot is None:
             self._zero('joint_states carries no velocities')
             return
-        now = time.monotonic()
-        timeout = self.params['command_timeout']
-        v_d = self.velocity.get(timeout, now)
-        y_r = self.position.get(timeout, now)
-        lam_d = self.force.get(timeout, now)
-        lam_m = self.measured.get(timeout, now)
-        self.last_state_time = now
+        verdict = self.freshness.judge(mono, self.get_clock().now().nanoseconds)
+        # The measured lambda matters only where the force feedback uses it.
+        integrating = self.law.settings.force_integral_gain > 0.0
+        self.stale = stale = tuple((n, a) for n, a in zip(verdict.stale, verdict.stale_ages)
+                                   if n != 'constraint_state' or integrating)
+        halting = bool(stale) and self.freshness.halts
+        v_d, y_r, lam_d, lam_m = verdict.values
+        if halting:
+            v_d, y_r, lam_d = None, None, None
+            self.log.warn(f'halting: stale input {_describe(stale)}: v_d = 0, lambda_d = 0, no '
+                          'position reference, the force integral held (stale_input: halt)',
+                          key='stale')
+        elif stale:
+            self.log.warn(f'stale input {_describe(stale)}: it counts as absent (stale_input: '
+                          'zero_task)', key='stale')
         effort = list(msg.effort)
         self.last_plant = (_source_stamp(info), (q, qdot, effort) if len(effort) == 2
                            and all(math.isfinite(v) for v in effort) else None)
         self._pair()
         # Each measurement is integrated once: joint_states can arrive in bursts with no new
-        # constraint_state between them.
+        # constraint_state between them.  A halted command, or one without a fresh measured
+        # lambda, holds the integral (the measurement is dropped).
         dt, error = 0.0, self.pending_error
+        self.pending_error = None
+        if halting or lam_m is None:
+            error = None
         if error is not None:
             if self.last_integration is not None:
-                dt = min(now - self.last_integration, MAX_INTEGRATION_STEP)
-            self.last_integration = now
-            self.pending_error = None
+                dt = min(mono - self.last_integration, MAX_INTEGRATION_STEP)
+            self.last_integration = mono
         v_d = 0.0 if v_d is None else v_d
         lam_d = 0.0 if lam_d is None else lam_d
+        if y_r is not None:
+            # y_r is a sample of a trajectory that moves at v_d: between samples it moves on at
+            # v_d (a first-order hold).  Held still instead, a publisher slower than this loop
+            # or a late sample would pull the arm back by kp v_d x the sample's age (at kp =
+            # 100 1/s^2, a 20 ms late sample at 0.2 m/s is a 0.4 m/s^2 pull).
+            y_r += v_d * self.freshness.age(POSITION, mono, 0)
         command = self.law.compute(q, qdot, v_d, lam_d, position_reference=y_r,
                                    force_error=error, force_integral=self.integral, dt=dt)
         self.integral = command.force_integral
         self.last_command = command
+        status = HALTED if halting and command.status != HELD else command.status
+        self.last_status = status
         if command.status == HELD:
             self._zero(command.message)
         else:
@@ -270,20 +346,40 @@ class RPHybridController(Node):
             command.y, command.ydot, nan if y_r is None else y_r, v_d,
             nan if y_r is None else y_r - command.y, v_d - command.ydot, lam_d,
             command.lambda_command, nan if lam_m is None else lam_m, command.force_integral,
-            command.effort[0], command.effort[1], STATUS_CODES[command.status]),
+            command.effort[0], command.effort[1], STATUS_CODES[status]),
             STATE_LABELS))
 
-    def _publish_diagnostics(self):
+    def _on_watchdog(self):
         now = time.monotonic()
-        timeout = self.params['command_timeout']
-        stale = [name for name, slot in (('line_velocity_desired', self.velocity),
-                                         ('contact_force_desired', self.force),
-                                         ('constraint_state', self.measured))
-                 if slot.get(timeout, now) is None]
-        if self.last_state_time is None or now - self.last_state_time > timeout:
-            stale.insert(0, 'joint_states')
+        self._discount_stall(now)
+        if now - self.last_joint_states <= self.params['command_timeout']:
+            return
+        if not self.watchdog_active and self.last_joint_states > -math.inf:
+            self.log.warn('joint_states stopped: commanding zero effort')
+        self.watchdog_active = True
+        self.pub_effort.publish(float64_array((0.0, 0.0)))
+
+    def _discount_stall(self, now):
+        """Age nothing received before a stall of this process by the stall's length.
+
+        The watchdog runs every period while this process runs; its clock overdue by more
+        than half a command_timeout means the process did not run (descheduled, stopped, a
+        slow callback): inputs received before did not age meanwhile, and missing
+        joint_states count from the end of the stall.
+        """
+        late = self.stall_clock.late(now)
+        if late > 0.5 * self.params['command_timeout']:
+            self.freshness.discount(late)
+            self.last_joint_states += late
+
+    def _publish_diagnostics(self):
+        missing = self.watchdog_active or self.last_joint_states == -math.inf
         command = self.last_command
+        stale = [name for name, _ in self.stale]
+        if missing:
+            stale.insert(0, 'joint_states')
         values = {'stale_inputs': ','.join(stale) or 'none',
+                  'stale_input': self.params['stale_input'],
                   'force_integral': float(self.integral),
                   'saturating': command is not None and command.status == SATURATED}
         if command is not None:
@@ -291,8 +387,13 @@ class RPHybridController(Node):
                           lambda_command=float(command.lambda_command))
         if self.problem is not None:
             level, text = DiagnosticStatus.ERROR, f'commanding zero: {self.problem}'
-        elif 'joint_states' in stale:
-            level, text = DiagnosticStatus.WARN, 'no joint_states'
+        elif missing:
+            level, text = DiagnosticStatus.WARN, 'no joint_states: commanding zero effort'
+        elif self.stale and self.freshness.halts:
+            level, text = DiagnosticStatus.WARN, f'halted: stale {_describe(self.stale)}'
+        elif self.stale:
+            level, text = (DiagnosticStatus.WARN,
+                           f'stale {_describe(self.stale)}: counted as absent')
         elif command is not None and command.status == SATURATED:
             level, text = DiagnosticStatus.WARN, 'saturating at effort_limits'
         else:
