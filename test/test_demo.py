@@ -25,7 +25,8 @@ SUITE_TOPICS = (
     '/arm3r/second_link_height_reference', '/rp/joint_states', '/rp/constraint_state',
     '/rp/effort_commands', '/arm3r/robot_description', '/arm3r/markers',
     '/rp/robot_description', '/rp/markers', '/diagnostics', '/demo/segment',
-    '/rp/line_velocity_desired', '/rp/contact_force_desired', '/rp/hybrid_control_state')
+    '/rp/line_velocity_desired', '/rp/contact_force_desired', '/rp/line_position_reference',
+    '/rp/hybrid_control_state')
 #: |J1 qdot - v| of a command that keeps the primary task [m/s]: rounding is about 1e-15; a
 #: command computed at the wrong state or with a sign error misses by 1e-4 and more.
 TIGHT = 1e-9
@@ -266,6 +267,13 @@ def test_demo_rp_constraint_held_and_force_reported(demo_run):
     assert max(abs(v) for v in lam) > 0.1
 
 
+def line_rate(msg):
+    """Return ydot [m/s] of the RP end-effector from a joint_states, y = q2 sin q1."""
+    q1, q2 = msg.position
+    dq1, dq2 = msg.velocity
+    return q2 * math.cos(q1) * dq1 + math.sin(q1) * dq2
+
+
 def steady_reference(series, t, settle=0.5):
     """Return the value of the last message before ``t`` if none changed it in ``settle`` s."""
     before = [(ts, m.data) for ts, m in series if ts <= t]
@@ -311,9 +319,29 @@ def test_demo_rp_segment_slides_along_the_line_and_back_pressing_as_asked(demo_r
         assert max(errors) < 0.02 * abs(lam_d), lam_d
     summary = json.loads((out / 'summary.json').read_text())['rp_tracking']
     assert summary['graded'] > 50
-    # The demo's loop runs at 100 Hz on a shared machine: looser than the 200 Hz test's bounds.
-    assert summary['max_force_error'] < 0.2 and summary['max_line_velocity_error'] < 0.03
+    # Issue 16's bounds, on the samples the summary grades (references steady, no input stale,
+    # no interruption of the loop near them).
+    assert summary['max_force_error'] <= 5e-3, summary
+    assert summary['max_line_velocity_error'] <= 5e-3, summary
     assert 'RP hybrid control' in (out / 'summary.md').read_text()
+
+
+def test_demo_rp_plot_has_a_position_reference_and_no_line_velocity_spike(demo_run):
+    # The scenario sends y_r (references: true); the references never step, so ydot never
+    # runs far past them (a held effort after a step of v_d once gave -0.7 m/s against -0.2).
+    out, _ = demo_run
+    messages = read_all(out / 'bag')
+    states = [dict(zip(m.layout.dim[0].label.split(','), m.data))
+              for _, m in messages['/rp/hybrid_control_state']]
+    used = [s for s in states if not math.isnan(s['y_reference'])]
+    assert len(used) > 0.5 * len(states), (len(used), len(states))
+    assert max(abs(s['y_error']) for s in used) < 0.05
+    y_r = [m.data for _, m in messages['/rp/line_position_reference']]
+    assert max(y_r) - min(y_r) > 0.3, 'y_r does not follow the slide'
+    velocity = [m.data for _, m in messages['/rp/line_velocity_desired']]
+    ydot = [line_rate(m) for _, m in messages['/rp/joint_states']]
+    assert max(ydot) < max(velocity) + 0.05 and min(ydot) > min(velocity) - 0.05, (
+        min(ydot), max(ydot))
 
 
 def test_demo_joint_limit_part_sns_holds_the_limit_and_the_path_clamping_leaves_it(demo_run):
@@ -475,3 +503,45 @@ def test_rp_tracking_grades_steady_references_and_leaves_out_interruptions():
     assert clean.max_force_error == pytest.approx(0.01)
     unaware = rp_tracking(records, [])
     assert unaware.max_force_error == pytest.approx(5.0)  # the check can fail
+
+
+def test_rp_tracking_leaves_out_samples_answered_while_an_input_was_stale():
+    from robotics2_ros.tools.demo_summary import rp_tracking
+    # 4 s at 100 Hz; v_d published at 50 Hz except between 2.0 and 2.6 s.  The controller's
+    # samples say v_d = 0.1 throughout (it does not, but the grader judges from the bag), and
+    # ydot misses it by 0.2 m/s while the input is stale and for 0.3 s after.
+    records, inputs = [], {'line_velocity_desired': [], 'contact_force_desired': []}
+    for k in range(400):
+        t = k * 0.01
+        if k % 2 == 0:
+            inputs['contact_force_desired'].append(t)
+            if not 2.0 <= t < 2.6:
+                inputs['line_velocity_desired'].append(t)
+        ydot = -0.1 if 2.2 <= t < 2.9 else 0.1
+        records.append((t + 0.005, {'ydot': ydot, 'ydot_desired': 0.1, 'lambda_desired': -5.0,
+                                    'lambda_measured': -5.0, 'y_reference': math.nan,
+                                    'status': 0.0, 'tau1': 0.1, 'f2': 1.0}))
+    aware = rp_tracking(records, [], inputs, timeout=0.2)
+    # Stale from 2.1 s (0.2 s less the margin of 0.1 s) to the first v_d again at 2.6 s, then
+    # 0.5 s to settle.
+    assert 45 <= aware.stale <= 55, aware
+    assert aware.max_line_velocity_error < 1e-12, aware
+    assert aware.graded == pytest.approx(400 - 50 - aware.stale - 50, abs=2)
+    unaware = rp_tracking(records, [])
+    assert unaware.max_line_velocity_error == pytest.approx(0.2)  # the check can fail
+    assert unaware.stale == 0
+
+
+def test_rp_tracking_grades_a_position_reference_moving_with_v_d():
+    from robotics2_ros.tools.demo_summary import rp_tracking
+    # y_r moves at v_d (the scenario's integral): its value changing is no change of the
+    # references; appearing is.
+    records = []
+    for k in range(300):
+        t = k * 0.01
+        y_r = 0.1 * t if t >= 1.0 else math.nan
+        records.append((t, {'ydot': 0.1, 'ydot_desired': 0.1, 'lambda_desired': -5.0,
+                            'lambda_measured': -5.0, 'y_reference': y_r, 'status': 0.0,
+                            'tau1': 0.1, 'f2': 1.0}))
+    tracking = rp_tracking(records, [])
+    assert tracking.graded == 300 - 50 - 50  # the start, and y_r appearing at 1 s

@@ -35,7 +35,7 @@ from std_msgs.msg import Float64MultiArray, String, UInt8MultiArray
 from std_srvs.srv import Trigger
 
 from robotics2_ros.tools import limits_demo
-from robotics2_ros.tools.demo_summary import summarize
+from robotics2_ros.tools.demo_summary import RP_COMMAND_TIMEOUT, summarize
 from robotics2_ros.tools.processes import dds_environment, ManagedProcess, share_file
 from robotics2_ros.tools.cli import positive_float
 from robotics2_ros.tools.scenario import ProfilePublisher, resolve_scenario_path
@@ -57,6 +57,8 @@ EXPECTED_TOPICS = (
 #: Topics of rp_hybrid_controller, expected when the scenario has an ``rp_hybrid`` part.
 HYBRID_TOPICS = (f'{NS_RP}/line_velocity_desired', f'{NS_RP}/contact_force_desired',
                  f'{NS_RP}/hybrid_control_state')
+#: Expected too when the ``rp_hybrid`` part has ``references: true``.
+HYBRID_REFERENCE_TOPIC = f'{NS_RP}/line_position_reference'
 #: Scenario parts that drive the RP arm (each played by its own ``scenario`` process).
 RP_PARTS = ('rp', 'rp_hybrid')
 
@@ -282,12 +284,14 @@ class Demo:
         wanted = [t for t in EXPECTED_TOPICS if rp_parts or NS_RP not in t]
         wanted = [t for t in wanted if arm.references or 'reference' not in t]
         if 'rp_hybrid' in scenario.parts:
-            wanted += HYBRID_TOPICS
-        if 'rp_hybrid' in scenario.parts:
+            inputs = list(HYBRID_TOPICS[:2])
+            if scenario.parts['rp_hybrid'].references:
+                inputs.append(HYBRID_REFERENCE_TOPIC)
+            wanted += list(HYBRID_TOPICS) + inputs[2:]
             # The player starts once its topics have a subscriber, and the recorder is one:
             # wait for the controller itself, or the profile's start could play into nobody.
             self._wait(lambda: all(self._node_has(t, 'rp_hybrid_controller')
-                                   for t in HYBRID_TOPICS[:2]), 30.0,
+                                   for t in inputs), 30.0,
                        'rp_hybrid_controller to subscribe to its desired values')
         for part in rp_parts:
             # Plays until the demo stops it (its last segment is held), zeros on Ctrl-C.
@@ -382,9 +386,11 @@ class Demo:
     def _report(self) -> int:
         from robotics2_ros.tools.bag_io import read_bag
         run = json.loads((self.output / RUN_FILE).read_text())
+        hybrid = run.get('rp_hybrid_controller', {})
         summary = summarize(read_bag(self.bag), NS_3R, NS_RP,
                             ArmGeometry.from_run_file(self.output / RUN_FILE),
-                            run['controller']['feedback_gains'])
+                            run['controller']['feedback_gains'],
+                            hybrid.get('command_timeout', RP_COMMAND_TIMEOUT))
         table = summary.table()
         limits_samples = None
         if self.limits_done:

@@ -72,6 +72,12 @@ class SegmentStats:
 #: A hybrid-control sample is graded once its references have been constant this long [s]
 #: (the law's transients: kd = 20 1/s and one or two control periods for the force).
 RP_SETTLE_S = 0.5
+#: The hybrid controller's inputs, judged stale from the bag as the controller judges them
+#: (constraint_state always: its lambda is what is graded).
+RP_INPUTS = ('line_velocity_desired', 'line_position_reference', 'contact_force_desired',
+             'constraint_state')
+#: rp_hybrid_controller's ``command_timeout`` when the run does not say (its default) [s].
+RP_COMMAND_TIMEOUT = 0.1
 
 
 @dataclass
@@ -80,11 +86,13 @@ class RPTracking:
 
     ``lambda - lambda_d`` uses the measured lambda the controller received (the simulator's
     ``constraint_state``) and ``ydot - v_d`` the ydot it computed from joint_states; only the
-    samples whose references (v_d, lambda_d, y_r) have held still for ``RP_SETTLE_S`` are
-    graded (``graded``), a sine force profile never is, and none within ``RP_SETTLE_S`` after
-    an ``interruption``: a joint_states of the simulator reporting zero applied effort while
-    the controller commanded one (its effort command timed out: the loop stalled). NaN:
-    nothing graded.
+    samples whose references (v_d, lambda_d, and whether a y_r was in use) have held still for
+    ``RP_SETTLE_S`` are graded (``graded``), a sine force profile never is, and none within
+    ``RP_SETTLE_S`` after an ``interruption`` (a joint_states of the simulator reporting zero
+    applied effort while the controller commanded one: its effort command timed out, the loop
+    stalled) or after a sample answered while an input was stale (``stale``: judged from the
+    recorded inputs, see ``rp_tracking``). The value of y_r is left out of "still": a position
+    reference moves with v_d. NaN: nothing graded.
     """
 
     samples: int = 0
@@ -95,19 +103,44 @@ class RPTracking:
     saturated: int = 0
     held: int = 0
     interruptions: int = 0
+    stale: int = 0
 
 
-def rp_tracking(records: Sequence[tuple], zero_effort_times: Sequence[float] = ()
-                ) -> RPTracking:
+def _stale_at(t: float, inputs: Dict[str, np.ndarray], timeout: float) -> bool:
+    """Whether an input recorded before ``t`` [s] had none recorded for ``timeout`` less margin.
+
+    The recorder's receive times are not the controller's (``DESIRED_MARGIN_S`` apart, at most
+    half the timeout): an input is taken as stale that much before the controller would.
+    """
+    window = timeout - min(DESIRED_MARGIN_S, 0.5 * timeout)
+    for times in inputs.values():
+        k = int(np.searchsorted(times, t, side='right')) - 1
+        if k >= 0 and t - times[k] > window:
+            return True
+    return False
+
+
+def rp_tracking(records: Sequence[tuple], zero_effort_times: Sequence[float] = (),
+                inputs: Optional[Dict[str, Sequence[float]]] = None,
+                timeout: float = RP_COMMAND_TIMEOUT) -> RPTracking:
     """Return the ``RPTracking`` of (t [s], labelled hybrid_control_state data) pairs.
 
-    ``zero_effort_times``: receive times [s] of the simulator's joint_states that report zero
-    applied effort, in time order.
+    Args:
+        records: the samples, in time order.
+        zero_effort_times: receive times [s] of the simulator's joint_states that report zero
+            applied effort, in time order.
+        inputs: receive times [s] of each input of the controller (``RP_INPUTS``: the bag's
+            messages), in time order; a sample is answered while stale where an input recorded
+            before it has not been recorded for ``timeout`` (less a margin). An input never
+            recorded before a sample counts as absent, not stale, as the controller counts it.
+        timeout: the controller's ``command_timeout`` [s].
+
     """
     out = RPTracking()
     force, velocity = [], []
     last_refs, since = None, -math.inf
     zeros = np.asarray(zero_effort_times, dtype=float)
+    inputs = {k: np.asarray(v, dtype=float) for k, v in (inputs or {}).items()}
     started = False
     last_zero = -math.inf
     for t, values in records:
@@ -120,12 +153,17 @@ def rp_tracking(records: Sequence[tuple], zero_effort_times: Sequence[float] = (
             last_zero = float(new[-1])
         started = started or any(values.get(key, 0.0) for key in ('tau1', 'f2'))
         out.samples += 1
+        if _stale_at(t, inputs, timeout):
+            out.stale += 1
+            since = t
+            continue
         status = values.get('status', 0.0)
         out.saturated += status == 1.0
         out.held += status == 2.0
+        y_r = values.get('y_reference')
         refs = (values.get('ydot_desired'), values.get('lambda_desired'),
-                values.get('y_reference'))
-        refs = tuple(None if v is None or math.isnan(v) else v for v in refs)
+                y_r is not None and not math.isnan(y_r))
+        refs = tuple(None if v is None or v != v else v for v in refs)
         if refs != last_refs:
             last_refs, since = refs, t
         if t - since < RP_SETTLE_S or status != 0.0:
@@ -175,12 +213,13 @@ class DemoSummary:
         if tracking is not None:
             rows += ['', '| RP hybrid control | samples | graded (references steady '
                      f'{RP_SETTLE_S:g} s) | max abs(lambda - lambda_d) [N] | rms [N] | '
-                     'max abs(ydot - v_d) [m/s] | saturated | held | interruptions |',
-                     '|---|---|---|---|---|---|---|---|---|',
+                     'max abs(ydot - v_d) [m/s] | saturated | held | interruptions | '
+                     'stale |',
+                     '|---|---|---|---|---|---|---|---|---|---|',
                      f'| rp_hybrid_controller | {tracking.samples} | {tracking.graded} | '
                      f'{tracking.max_force_error:.2e} | {tracking.rms_force_error:.2e} | '
                      f'{tracking.max_line_velocity_error:.2e} | {tracking.saturated} | '
-                     f'{tracking.held} | {tracking.interruptions} |']
+                     f'{tracking.held} | {tracking.interruptions} | {tracking.stale} |']
         return '\n'.join(rows)
 
     def to_json(self) -> str:
@@ -251,8 +290,8 @@ def _unambiguous(times: np.ndarray, values: List[tuple], t_from: float, t_to: fl
 
 
 def summarize(records, ns_3r: str = '/arm3r', ns_rp: str = '/rp',
-              geometry: Optional[ArmGeometry] = None, feedback_gains: Sequence[float] = ()
-              ) -> DemoSummary:
+              geometry: Optional[ArmGeometry] = None, feedback_gains: Sequence[float] = (),
+              rp_command_timeout: float = RP_COMMAND_TIMEOUT) -> DemoSummary:
     """Build the summary from (topic, msgtype, t_ns, message) tuples in time order.
 
     Args:
@@ -261,6 +300,8 @@ def summarize(records, ns_3r: str = '/arm3r', ns_rp: str = '/rp',
         geometry: the 3R arm of the run (None: the nodes' defaults).
         feedback_gains: the controller's gains on task_errors; non-zero ones leave the
             residuals not recomputed (NaN), the task errors it used being unknown.
+        rp_command_timeout: rp_hybrid_controller's ``command_timeout`` [s], by which its
+            inputs are judged stale (``rp_tracking``).
 
     """
     geometry = geometry or ArmGeometry()
@@ -271,8 +312,12 @@ def summarize(records, ns_3r: str = '/arm3r', ns_rp: str = '/rp',
     spans = []  # (segment stats, first t [s], last t [s])
     hybrid = []  # (t [s], {label: value}) of the RP hybrid controller
     rp_zero_effort = []  # receive times [s] of RP joint_states reporting zero applied effort
+    rp_inputs = {}  # receive times [s] of each input of the hybrid controller
+    rp_input_topics = {f'{ns_rp}/{name}': name for name in RP_INPUTS}
     for topic, _msgtype, t_ns, msg in records:
         t = t_ns * 1e-9
+        if topic in rp_input_topics:
+            rp_inputs.setdefault(rp_input_topics[topic], []).append(t)
         if topic == '/demo/segment':
             if spans:
                 spans[-1][2] = t
@@ -321,7 +366,8 @@ def summarize(records, ns_3r: str = '/arm3r', ns_rp: str = '/rp',
     if not any(feedback_gains):
         _grade(spans, states, commands, v_desired, ydot_desired, geometry)
     if hybrid:
-        summary.rp_tracking = rp_tracking(hybrid, rp_zero_effort)
+        summary.rp_tracking = rp_tracking(hybrid, rp_zero_effort, rp_inputs,
+                                          rp_command_timeout)
     return summary
 
 

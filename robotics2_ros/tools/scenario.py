@@ -9,12 +9,17 @@ and, with ``references: true``, position references integrated from them startin
 arm's first reported position (``arm3r/ee_position_reference``,
 ``arm3r/second_link_height_reference``); the RP arm's ``rp/effort_commands``
 (Float64MultiArray [tau1, f2]); and the references of rp_hybrid_controller
-(``rp/line_velocity_desired``, ``rp/contact_force_desired``, Float64).  Topic names are
-relative: run it in a namespace or remap them.
+(``rp/line_velocity_desired``, ``rp/contact_force_desired``, Float64) and, with
+``references: true`` in the ``rp_hybrid`` part, ``rp/line_position_reference`` (Float64): the
+integral of the line velocity over the player's own clock, from the end-effector's ordinate
+``y = q2 sin q1`` of the RP arm's first reported state (``rp/joint_states``), so that a late tick
+of the player catches up instead of lagging.  Topic names are relative: run it in a namespace
+or remap them.
 It waits (``--wait`` s) for the subscribers, plays the profile once, sends zeros and exits 0.
 """
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -25,6 +30,7 @@ from geometry_msgs.msg import PointStamped, TwistStamped
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from robotics2_ros.ros.parameters import ConfigurationError
@@ -88,6 +94,8 @@ class ProfilePublisher:
         self.latest_y = None
         self.ref_p = None
         self.ref_y = None
+        self.latest_line = None  # y [m] of the RP arm's end-effector, last reported
+        self.ref_line = None  # (player time [s], y_r [m], v_d [m/s]) last published
         arm = parts.get('arm3r')
         if arm is not None:
             self.pubs['v'] = node.create_publisher(
@@ -111,12 +119,21 @@ class ProfilePublisher:
                 Float64, 'rp/line_velocity_desired', QOS_DEPTH)
             self.pubs['contact_force'] = node.create_publisher(
                 Float64, 'rp/contact_force_desired', QOS_DEPTH)
+            if parts['rp_hybrid'].references:
+                self.pubs['line_position'] = node.create_publisher(
+                    Float64, 'rp/line_position_reference', QOS_DEPTH)
+                node.create_subscription(JointState, 'rp/joint_states', self._on_rp_state,
+                                         QOS_DEPTH)
 
     def _on_ee(self, msg):
         self.latest_p = [msg.point.x, msg.point.y]
 
     def _on_height(self, msg):
         self.latest_y = msg.data
+
+    def _on_rp_state(self, msg):
+        if len(msg.position) == 2 and all(math.isfinite(v) for v in msg.position):
+            self.latest_line = msg.position[1] * math.sin(msg.position[0])
 
     @property
     def playing(self) -> bool:
@@ -126,16 +143,19 @@ class ProfilePublisher:
     def ready(self) -> bool:
         """Tell whether every command topic has a subscriber and references can start."""
         connected = all(p.get_subscription_count() > 0 for k, p in self.pubs.items()
-                        if k in ('v', 'ydot', 'effort', 'line_velocity', 'contact_force'))
+                        if k in ('v', 'ydot', 'effort', 'line_velocity', 'contact_force',
+                                 'line_position'))
         refs = 'p_ref' not in self.pubs or (self.latest_p is not None
                                              and self.latest_y is not None)
-        return connected and refs
+        line = 'line_position' not in self.pubs or self.latest_line is not None
+        return connected and refs and line
 
     def start(self, duration: float) -> None:
         """Begin playing for ``duration`` seconds from now."""
         self.duration = duration
         self.ref_p = list(self.latest_p) if self.latest_p is not None else None
         self.ref_y = self.latest_y
+        self.ref_line = None
         self.t0 = time.monotonic()
 
     def tick(self) -> bool:
@@ -173,7 +193,21 @@ class ProfilePublisher:
             sample = self.parts['rp_hybrid'].sample(t)
             for channel in ('line_velocity', 'contact_force'):
                 self.pubs[channel].publish(Float64(data=float(sample[channel][0])))
+            if 'line_position' in self.pubs:
+                self._publish_line_position(t, sample['line_velocity'][0])
         return True
+
+    def _publish_line_position(self, t: float, v_d: float) -> None:
+        """Publish y_r at player time ``t`` [s]: the trapezoid integral of v_d since start."""
+        if self.ref_line is None:
+            if self.latest_line is None:
+                return
+            y_r = self.latest_line
+        else:
+            t_last, y_last, v_last = self.ref_line
+            y_r = y_last + 0.5 * (v_last + v_d) * (t - t_last)
+        self.ref_line = (t, y_r, v_d)
+        self.pubs['line_position'].publish(Float64(data=float(y_r)))
 
     def publish_zeros(self) -> None:
         """Zero desired velocities and efforts (leave the arms at rest)."""
@@ -187,6 +221,9 @@ class ProfilePublisher:
         for channel in ('line_velocity', 'contact_force'):
             if channel in self.pubs:
                 self.pubs[channel].publish(Float64(data=0.0))
+        if 'line_position' in self.pubs and self.ref_line is not None:
+            # Where the reference got to: with v_d = 0, hold there (0 m would pull the arm).
+            self.pubs['line_position'].publish(Float64(data=float(self.ref_line[1])))
 
     def flush(self, timeout: float = 0.3) -> None:
         """Give the last messages a moment to be acknowledged by the subscribers."""

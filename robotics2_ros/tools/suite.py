@@ -33,11 +33,15 @@ NS_RP = '/rp'
 CONTROLLER_OVERRIDES = {'joint_velocity_limit': 5.0, 'saturation': 'priority',
                         'command_timeout': 0.2}
 #: The hybrid controller's input timeout in the demo: long enough for a 50 Hz player on a
-#: loaded machine (a stale lambda_d counts as 0 N).
+#: loaded machine (a stale input halts the command: no sliding, no pressing).
 RP_HYBRID_CONTROLLER_OVERRIDES = {'command_timeout': 0.5}
-#: rp_simulator's effort timeout under the hybrid controller in the demo: a stalled effort
-#: command counts as zero, which releases the force on the line (same loaded-machine margin).
-RP_HYBRID_SIMULATOR_OVERRIDES = {'command_timeout': 0.5}
+#: rp_simulator's effort timeout under the hybrid controller in the demo: five periods of its
+#: 100 Hz loop.  An effort is an acceleration command for the state it answered: held open loop
+#: while the next one is late, it moves the arm off (0.1 s held after a step of v_d carried
+#: ydot 0.4 m/s past v_d; on a plateau 0.2 s held misses v_d by 1e-2 m/s and lambda_d by 2e-2 N,
+#: 50 ms by 7e-4 m/s and 3e-3 N).  Later than this the plant applies zero effort (the force on
+#: the line released, an interruption of the summary) instead of holding it.
+RP_HYBRID_SIMULATOR_OVERRIDES = {'command_timeout': 0.05}
 #: Where the 3R arm starts when the scenario gives no ``initial_positions`` [rad, absolute link
 #: angles, as scenarios give them].
 DEFAULT_INITIAL_POSITIONS = (0.2, 0.9, -0.6)
@@ -152,8 +156,13 @@ def run_parameters(config_dir: Path, scenario) -> dict:
     arm = {key: controller[key] for key in ARM_KEYS}
     # In the simulator's convention, as it was given them.
     arm['initial_positions'] = list(by_exe['arm_simulator']['initial_positions'])
-    return {'scenario': scenario.name, 'arm3r': arm,
-            'controller': {k: controller[k] for k in sorted(controller) if k not in ARM_KEYS}}
+    run = {'scenario': scenario.name, 'arm3r': arm,
+           'controller': {k: controller[k] for k in sorted(controller) if k not in ARM_KEYS}}
+    if 'rp_hybrid_controller' in by_exe:
+        # The summary judges the hybrid controller's inputs stale by its command_timeout.
+        hybrid = by_exe['rp_hybrid_controller']
+        run['rp_hybrid_controller'] = {k: hybrid[k] for k in sorted(hybrid)}
+    return run
 
 
 def write_run_parameters(folder: Path, parameters: dict) -> Path:
