@@ -25,4 +25,4 @@
     stale_input: halt           # halt (v_d = 0, lambda_d = 0, no y_r, integral held) | zero_task
     watchdog_rate_hz: 20.0      # [Hz] zero efforts while joint_states are missing
     diagnostics_rate_hz: 1.0    # [Hz]
-    executor: single_threaded   # events is refused (message info: see the node's docstring)
+    executor: events            # rclpy executor: events | single_threaded

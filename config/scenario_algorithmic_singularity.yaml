@@ -9,7 +9,8 @@
 # effort answering a step carries a step of acceleration (kd x 0.4 m/s = 8 m/s^2), which a late
 # next command lets the plant apply open loop (held 0.1 s, it carried ydot to -0.6 m/s against
 # -0.2).  The position reference (references: true) is the integral of the line velocity from
-# where the end-effector starts: the plot's y_r.
+# where the end-effector starts: the plot's y_r (the demo shows it, position_gain 0: see
+# RP_HYBRID_CONTROLLER_OVERRIDES in robotics2_ros/tools/suite.py).
 #   scenario algorithmic_singularity [--part arm3r|rp_hybrid] [--duration S]
 scenario:
   name: algorithmic_singularity

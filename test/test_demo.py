@@ -162,6 +162,9 @@ def test_demo_records_the_arm_parameters_the_nodes_ran_with(demo_run):
     np.testing.assert_allclose(absolute_angles(run['arm3r']['initial_positions']),
                                scenario['arm3r']['initial_positions'], rtol=0, atol=1e-12)
     assert run['controller']['joint_velocity_limit'] == 5.0  # the comparison's override
+    # The summary judges the hybrid controller's inputs stale by the timeout it ran with.
+    assert run['rp_hybrid_controller']['command_timeout'] == 0.5
+    assert run['rp_hybrid_controller']['position_gain'] == 0.0  # y_r shown, not fed back
 
 
 def test_demo_bag_has_every_suite_topic(demo_run):
@@ -335,7 +338,6 @@ def test_demo_rp_plot_has_a_position_reference_and_no_line_velocity_spike(demo_r
               for _, m in messages['/rp/hybrid_control_state']]
     used = [s for s in states if not math.isnan(s['y_reference'])]
     assert len(used) > 0.5 * len(states), (len(used), len(states))
-    assert max(abs(s['y_error']) for s in used) < 0.05
     y_r = [m.data for _, m in messages['/rp/line_position_reference']]
     assert max(y_r) - min(y_r) > 0.3, 'y_r does not follow the slide'
     velocity = [m.data for _, m in messages['/rp/line_velocity_desired']]

@@ -207,14 +207,17 @@ def test_bad_input_gives_finite_efforts_within_the_limits_and_says_why(probe, su
     assert all(math.isfinite(v) for v in effort.data) and any(effort.data)
 
 
-def test_force_feedback_corrects_a_wrong_model_through_ros(probe, suite):
+@pytest.mark.parametrize('executor', ['events', 'single_threaded'])
+def test_force_feedback_corrects_a_wrong_model_through_ros(probe, suite, executor):
     # The controller believes in gravity along +x0 (1 m/s^2) that the plant does not have: its
     # feed-forward alone misses lambda_d, the force feedback, fed by constraint_state paired
-    # with joint_states tick by tick, brings lambda back within 2 %.
+    # with joint_states tick by tick (by the stamp both carry: either executor), brings lambda
+    # back within 2 %.
     suite.start('rp_simulator', params_file=SIM_CONFIG, params=SIM_200HZ)
     # Inputs live for 0.5 s, as in the tracking test: about the model error, not staleness.
     suite.start('rp_hybrid_controller', params_file=CONFIG,
-                params={'gravity': '[1.0, 0.0]', 'command_timeout': 0.5})
+                params={'gravity': '[1.0, 0.0]', 'command_timeout': 0.5,
+                        'executor': executor})
     probe.subscribe('constraint_state', Float64MultiArray, depth=5000)
     probe.subscribe('hybrid_control_state', Float64MultiArray, depth=5000)
     probe.subscribe('joint_states', JointState, depth=5000)

@@ -20,7 +20,7 @@ import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-from executables import exit_code_and_log, REPO
+from executables import REPO
 
 pytestmark = pytest.mark.integration
 
@@ -260,13 +260,50 @@ def test_a_stall_of_the_controller_neither_halts_nor_zeroes_while_inputs_keep_co
     assert not [m for m in efforts if not any(m.data)], 'zero effort after a stall'
 
 
-def test_events_executor_is_refused_at_start_up_saying_why(tmp_path, namespace):
-    log = tmp_path / 'rp_hybrid_controller.log'
-    code, text = exit_code_and_log(
-        'rp_hybrid_controller', ['-r', f'__ns:={namespace}', '-p', 'executor:=events'], log)
-    assert code == 2, text
-    assert 'executor' in text and 'EventsExecutor' in text and 'message info' in text
-    assert 'Traceback' not in text
+def test_after_a_stall_the_controller_answers_the_newest_state_not_a_queue(probe, suite):
+    # States queued during a stall, answered in order, would keep the loop a queue behind the
+    # plant (0.1 s at 100 Hz, enough to make the velocity loop unstable): only the newest is.
+    proc = suite.start('rp_hybrid_controller', params_file=CONFIG,
+                       params={**GRAVITY_PARAM, 'command_timeout': 1.0})
+    probe.subscribe('hybrid_control_state', Float64MultiArray, depth=10000)
+    pub = probe.publisher('joint_states', JointState)
+    probe.wait_for_subscribers(pub, timeout=20)
+    published = []  # (monotonic time [s], y [m]) of every state sent
+    running = threading.Event()
+    running.set()
+
+    def stream():
+        k = 0
+        while running.is_set():
+            q, qdot = arm().consistent_state(0.1 + 1e-4 * k, Q1DOT)
+            published.append((time.monotonic(), round(q[1] * math.sin(q[0]), 12)))
+            pub.publish(JointState(name=NAMES, position=q.tolist(), velocity=qdot.tolist()))
+            k += 1
+            time.sleep(0.01)
+
+    thread = threading.Thread(target=stream, daemon=True)
+    thread.start()
+    stalls = []
+    try:
+        assert probe.wait_for(lambda: len(samples(probe)) >= 20, timeout=20)
+        for _ in range(3):
+            before = len(samples(probe))
+            proc.send_signal(signal.SIGSTOP)
+            t0 = time.monotonic()
+            time.sleep(0.4)
+            stalls.append((t0, time.monotonic()))
+            proc.send_signal(signal.SIGCONT)
+            assert probe.wait_for(lambda b=before: len(samples(probe)) >= b + 20, timeout=20)
+    finally:
+        proc.send_signal(signal.SIGCONT)
+        running.clear()
+        thread.join(2)
+    answered = {round(s['y'], 12) for s in samples(probe)}
+    for t0, t1 in stalls:
+        during = [y for t, y in published if t0 + 0.02 <= t <= t1 - 0.02]
+        assert len(during) >= 20, len(during)  # 100 Hz for 0.4 s, fewer on a loaded machine
+        # The newest before the process ran again, perhaps one more in flight; not a queue.
+        assert sum(y in answered for y in during) <= 2, sum(y in answered for y in during)
 
 
 # Against the simulator -------------------------------------------------------------------

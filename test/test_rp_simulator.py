@@ -20,7 +20,7 @@ pytestmark = pytest.mark.integration
 
 CONFIG = REPO / 'config/rp_simulator.yaml'
 NAMES = ['rp_joint1', 'rp_joint2']
-LABELS = 'h,a_qdot,lambda,kinetic_energy'
+LABELS = 'h,a_qdot,lambda,kinetic_energy,stamp'
 
 
 def config_values():
@@ -157,8 +157,10 @@ def test_constraint_holds_and_lambda_is_the_cores_along_an_effort_profile(probe,
     pairs = align(joints, constraints, arm)
     lambdas = []
     for js, cs in pairs:
-        h, a_qdot, lam, kinetic = cs.data
+        h, a_qdot, lam, kinetic, stamp = cs.data
         assert abs(h) < 1e-9 and abs(a_qdot) < 1e-9
+        # The stamp of the joint_states of the same tick, as the subscriber computes it.
+        assert stamp == js.header.stamp.sec + 1e-9 * js.header.stamp.nanosec
         expected = arm.constrained_dynamics(js.position, js.velocity, js.effort).multiplier
         lambdas.append((lam, expected))
     lam, expected = np.array(lambdas).T
@@ -180,20 +182,77 @@ def test_constraint_holds_and_lambda_is_the_cores_along_an_effort_profile(probe,
     assert all(b > a for a, b in zip(stamps, stamps[1:])), 'stamps must increase'
 
 
+def stamp_s(msg):
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
 def test_effort_returns_to_zero_after_command_timeout(probe, suite):
-    effort = start_simulator(suite, probe)  # command_timeout 0.1 s from the YAML
+    # Stamps in simulated time: a stall of the simulator does not count (next test).
+    effort = start_simulator(suite, probe, publish_clock='true')  # command_timeout 0.1 s
     probe.clear()
     effort.publish(effort_msg([1.0, 0.5]))
     time.sleep(0.6)
+    joints = probe.received('joint_states')
+    held = [stamp_s(m) for m in joints if list(m.effort) == [1.0, 0.5]]
+    assert len(held) >= 3, 'the command was not applied'
+    assert held[-1] - held[0] < 0.1 + 0.08, 'the effort outlived command_timeout'
+    after = [m for m in joints if stamp_s(m) > held[-1]]
+    assert len(after) > 20 and all(list(m.effort) == [0.0, 0.0] for m in after)
+    assert all(list(m.effort) in ([1.0, 0.5], [0.0, 0.0]) for m in joints)
+
+
+def test_a_stall_of_the_simulator_is_dropped_not_integrated_open_loop(probe, suite):
+    # SIGSTOP for 0.8 s while the effort keeps coming: the plant must not integrate the gap on
+    # the effort it had (open loop), nor count that effort stale because of its own stall.
+    import signal
+    import threading
+    proc = suite.start('rp_simulator', params_file=CONFIG,
+                       params={'publish_clock': 'true', 'command_timeout': 0.3})
+    probe.subscribe('joint_states', JointState, depth=5000)
+    effort = probe.publisher('effort_commands', Float64MultiArray)
+    probe.wait_for_subscribers(effort)
+    probe.wait_for_messages('joint_states', 1, timeout=15)
+    running = threading.Event()
+    running.set()
+
+    def stream():
+        while running.is_set():
+            effort.publish(effort_msg([0.2, 0.1]))
+            time.sleep(0.02)
+
+    thread = threading.Thread(target=stream, daemon=True)
+    thread.start()
+    walls = []
+    try:
+        assert probe.wait_for(lambda: any(list(m.effort) == [0.2, 0.1]
+                                          for m in probe.received('joint_states')), 15)
+        probe.clear()
+        for _ in range(3):
+            before = len(probe.received('joint_states'))
+            time.sleep(0.3)
+            proc.send_signal(signal.SIGSTOP)
+            t0 = time.monotonic()
+            time.sleep(0.8)
+            proc.send_signal(signal.SIGCONT)
+            walls.append(time.monotonic() - t0)
+            assert probe.wait_for(lambda b=before: len(probe.received('joint_states')) > b + 60,
+                                  timeout=15)
+    finally:
+        proc.send_signal(signal.SIGCONT)
+        running.clear()
+        thread.join(2)
     with probe.lock:
         joints = list(probe.messages['joint_states'])
         receipts = list(probe.receipt_times['joint_states'])
-    held = [t for m, t in zip(joints, receipts) if list(m.effort) == [1.0, 0.5]]
-    assert len(held) >= 3, 'the command was not applied'
-    assert held[-1] - held[0] < 0.1 + 0.08, 'the effort outlived command_timeout'
-    after = [m for m, t in zip(joints, receipts) if t > held[-1]]
-    assert len(after) > 20 and all(list(m.effort) == [0.0, 0.0] for m in after)
-    assert all(list(m.effort) in ([1.0, 0.5], [0.0, 0.0]) for m in joints)
+    stamps = [stamp_s(m) for m in joints]
+    across = [(b - a, sb - sa) for a, b, sa, sb in zip(receipts, receipts[1:], stamps,
+                                                       stamps[1:]) if b - a > 0.6]
+    # Each stall: 0.8 s of wall time without a message, one period (10 ms) simulated.
+    assert min(walls) >= 0.8 and len(across) == 3, across
+    assert all(simulated < 0.05 for _, simulated in across), across
+    # The effort stays applied across the stalls (the thread keeps it fresh otherwise).
+    assert all(list(m.effort) == [0.2, 0.1] for m in joints), [
+        list(m.effort) for m in joints if list(m.effort) != [0.2, 0.1]][:3]
 
 
 def test_bad_effort_commands_are_dropped_and_the_last_valid_one_stays(probe, suite):

@@ -12,9 +12,11 @@ Inputs (std_msgs/Float64 unless said): ``line_velocity_desired`` (v_d [m/s], the
 at v_d), ``contact_force_desired`` (lambda_d [N],
 the force of the line on the end-effector along +x0, rp_simulator's sign: pressing is < 0),
 ``constraint_state`` (Float64MultiArray, its ``lambda`` entry is the measured multiplier of the
-force feedback: paired with the joint_states the simulator published on the same tick, by
-their source timestamps, and so with the state and the effort ``u`` of that tick, it gives the
-model's force error ``lambda_m - lambda^(q, qdot, u)``, integrated once per measurement).
+force feedback: paired with the joint_states the simulator published on the same tick, by its
+``stamp`` entry, the header stamp of that joint_states, and so with the state and the effort
+``u`` of that tick, it gives the model's force error ``lambda_m - lambda^(q, qdot, u)``,
+integrated once per measurement; a constraint_state without a ``stamp`` is not paired: no
+force feedback, said once).
 
 Safety rules (``robotics2_ros.ros.input_freshness``, the rule of task_priority_controller):
 every input (v_d, y_r, lambda_d, and constraint_state while ``force_integral_gain > 0``) older
@@ -36,15 +38,16 @@ count) a watchdog sends zero effort at ``watchdog_rate_hz``, the plant's own com
 answer, sooner: without a state there is nothing to compensate gravity with.  A zero effort
 goes out on shutdown.
 
-Executor: rclpy Jazzy's EventsExecutor cannot call a subscription callback that takes the
-message info (``SystemError: null argument to internal routine``), and the pairing of
-constraint_state with joint_states needs their source timestamps: ``executor`` defaults to
-single_threaded here and ``events`` is refused at start-up (exit 2).
+The pairing reads stamps carried in the messages, not the message info (source timestamps),
+which rclpy Jazzy's EventsExecutor cannot pass to a callback (``SystemError: null argument to
+internal routine``): the node runs on either executor, the EventsExecutor by default as the
+other controllers.
 """
 
 import math
 import re
 import time
+from typing import Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.duration import Duration
@@ -61,9 +64,13 @@ from robotics2_ros.ros.input_freshness import InputFreshness, STALE_INPUT_POLICI
 from robotics2_ros.ros.parameters import ConfigurationError, declare_parameters, ParameterSpec
 from robotics2_ros.ros.rp_parameters import build_model, RP_JOINT_NAMES, rp_model_specs
 from robotics2_ros.ros.runtime import (
-    create_publisher, create_side_subscription, EXECUTORS, main_for, ThrottledLog)
+    create_publisher, create_side_subscription, EXECUTOR_PARAMETER, main_for, ThrottledLog)
 
-QOS_DEPTH = 10
+#: Depth of every subscription: the newest message only.  Answered in order, a queue of states
+#: keeps the loop a whole queue behind the plant once it formed (10 states, 0.1 s at 100 Hz,
+#: measured on a loaded machine), and a velocity loop that late (kd x 0.1 s = 2 > pi / 2) is
+#: unstable: it oscillated at 0.8 m/s.  Inputs are values, not events: the newest wins too.
+INPUT_DEPTH = 1
 #: The command of a stale input under ``stale_input: halt``: gravity compensated, no sliding,
 #: no pressing (the law's answer to v_d = 0, lambda_d = 0, no position reference).
 HALTED = 'halted'
@@ -79,21 +86,9 @@ INPUTS = ('line_velocity_desired', 'line_position_reference', 'contact_force_des
 VELOCITY, POSITION, FORCE, MEASURED = range(len(INPUTS))
 #: Where ``lambda`` sits in an unlabelled constraint_state (rp_simulator's layout).
 LAMBDA_INDEX = 2
-#: A constraint_state and a joint_states whose source timestamps are this close [ns] are of the
-#: same simulator tick (published back to back; ticks are at least 1 ms apart).
-PAIRING_WINDOW_NS = 500_000
 #: Longest time step [s] the force integral takes at once: after a stall (a loaded machine,
 #: a paused simulator) the error of one measurement must not count for the whole gap.
 MAX_INTEGRATION_STEP = 0.02
-
-
-def _refuse_events(choice):
-    if choice == 'events':
-        return ("rclpy Jazzy's EventsExecutor cannot call a subscription callback that takes "
-                'the message info (SystemError: null argument to internal routine), and '
-                'this node pairs constraint_state with joint_states by their source '
-                'timestamps: use single_threaded')
-    return None
 
 
 PARAMETERS = rp_model_specs() + [
@@ -128,11 +123,7 @@ PARAMETERS = rp_model_specs() + [
                   low=0.0, low_open=True, high=1000.0),
     ParameterSpec('diagnostics_rate_hz', 1.0, 'rate of /diagnostics updates', unit='Hz',
                   low=0.0, low_open=True, high=100.0),
-    ParameterSpec('executor', 'single_threaded',
-                  "rclpy executor: single_threaded (rclpy's SingleThreadedExecutor); events "
-                  "is refused: rclpy Jazzy's EventsExecutor cannot call the callbacks that "
-                  'take the message info, which pairs constraint_state with joint_states',
-                  choices=EXECUTORS, read_only=True, check_fn=_refuse_events),
+    EXECUTOR_PARAMETER,
 ]
 
 
@@ -150,10 +141,11 @@ def _describe(stale) -> str:
     return ', '.join(f'{n} ({a:.3g} s old)' for n, a in stale)
 
 
-def _source_stamp(info):
-    """Return the publisher's source timestamp [ns] of a message (None when unknown)."""
-    stamp = info.get('source_timestamp') if isinstance(info, dict) else None
-    return stamp if isinstance(stamp, int) and stamp > 0 else None
+def _stamp_s(stamp) -> Optional[float]:
+    """Return a header stamp as ``sec + 1e-9 nanosec`` [s] (rp_simulator's form), None if 0."""
+    if stamp.sec == 0 and stamp.nanosec == 0:
+        return None
+    return stamp.sec + 1e-9 * stamp.nanosec
 
 
 class RPHybridController(Node):
@@ -174,8 +166,9 @@ class RPHybridController(Node):
         self.last_joint_states = -math.inf  # monotonic receipt time [s] of the last one
         self.watchdog_active = False
         self.last_integration = None  # monotonic time of the last integral update
-        self.last_plant = None  # (source stamp [ns], (q, qdot, applied effort)) of joint_states
-        self.last_lambda = None  # (source stamp [ns], lambda [N]) of constraint_state, unpaired
+        self.last_plant = None  # (stamp [s], (q, qdot, applied effort)) of joint_states
+        self.last_lambda = None  # (stamp [s], lambda [N]) of constraint_state, unpaired
+        self.last_paired = None  # stamp [s] of the last pair: a stamp pairs once
         self.pending_error = None  # model force error [N] of a measurement not yet integrated
         self.last_command = None
         self.last_status = None
@@ -185,14 +178,13 @@ class RPHybridController(Node):
         self.pub_effort = create_publisher(self, Float64MultiArray, 'effort_commands')
         self.pub_state = create_publisher(self, Float64MultiArray, 'hybrid_control_state')
         self.pub_diag = create_publisher(self, DiagnosticArray, '/diagnostics')
-        # Two-argument callbacks: rclpy passes the message info (source timestamp) too.
-        self.create_subscription(JointState, 'joint_states',
-                                 lambda msg, info: self._on_joint_states(msg, info), QOS_DEPTH)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states,
+                                 INPUT_DEPTH)
         for index in (VELOCITY, POSITION, FORCE):
             create_side_subscription(self, Float64, INPUTS[index],
-                                     lambda m, k=index: self._on_scalar(m, k))
+                                     lambda m, k=index: self._on_scalar(m, k), INPUT_DEPTH)
         create_side_subscription(self, Float64MultiArray, 'constraint_state',
-                                 lambda msg, info: self._on_constraint_state(msg, info))
+                                 self._on_constraint_state, INPUT_DEPTH)
         self.watchdog = self.create_timer(1.0 / p['watchdog_rate_hz'], self._on_watchdog)
         self.stall_clock = StallClock(1.0 / p['watchdog_rate_hz'], time.monotonic())
         self.diag_timer = self.create_timer(1.0 / p['diagnostics_rate_hz'],
@@ -240,13 +232,23 @@ class RPHybridController(Node):
         (stamp_q, plant), (stamp_l, lam) = self.last_plant, self.last_lambda
         if stamp_q is None or stamp_l is None or plant is None:
             return
-        if abs(stamp_q - stamp_l) <= PAIRING_WINDOW_NS:
+        # Equal stamps: the same tick (rp_simulator writes the joint_states stamp into
+        # constraint_state).  A stamp repeated (a paused simulator on its own clock, whose
+        # state is held while the effort may change) pairs once.
+        if stamp_q == stamp_l and stamp_q != self.last_paired:
             self.pending_error = self.law.force_error(*plant, lam)
             self.last_lambda = None
+            self.last_paired = stamp_q
 
-    def _on_constraint_state(self, msg, info=None):
+    def _on_constraint_state(self, msg):
         labels = msg.layout.dim[0].label.split(',') if msg.layout.dim else []
         index = labels.index('lambda') if 'lambda' in labels else LAMBDA_INDEX
+        stamp = None
+        if 'stamp' in labels and labels.index('stamp') < len(msg.data):
+            stamp = msg.data[labels.index('stamp')]
+        elif self.law.settings.force_integral_gain > 0.0:
+            self.log.warn('constraint_state carries no stamp entry: it cannot be paired with '
+                          'its joint_states, no force feedback', key='constraint_state stamp')
         try:
             if len(msg.data) <= index:
                 raise InputError(f'constraint_state has {len(msg.data)} entries, no lambda '
@@ -258,7 +260,7 @@ class RPHybridController(Node):
         self._receive(MEASURED, float(lam))
         # lambda is the plant's at the state and under the effort of the joint_states of the
         # same tick, which may arrive before or after it (or be lost: then it is not used).
-        self.last_lambda = (_source_stamp(info), float(lam))
+        self.last_lambda = (stamp, float(lam))
         self._pair()
 
     # Control ------------------------------------------------------------------------------
@@ -271,7 +273,7 @@ class RPHybridController(Node):
                        key=re.split(r'[-\d\[(]', reason, maxsplit=1)[0])
         self.pub_effort.publish(float64_array((0.0, 0.0)))
 
-    def _on_joint_states(self, msg, info=None):
+    def _on_joint_states(self, msg):
         mono = time.monotonic()
         # A joint_states queued during a stall of this process may be served before the
         # watchdog timer notices the stall: look here too.
@@ -302,7 +304,7 @@ class RPHybridController(Node):
             self.log.warn(f'stale input {_describe(stale)}: it counts as absent (stale_input: '
                           'zero_task)', key='stale')
         effort = list(msg.effort)
-        self.last_plant = (_source_stamp(info), (q, qdot, effort) if len(effort) == 2
+        self.last_plant = (_stamp_s(msg.header.stamp), (q, qdot, effort) if len(effort) == 2
                            and all(math.isfinite(v) for v in effort) else None)
         self._pair()
         # Each measurement is integrated once: joint_states can arrive in bursts with no new

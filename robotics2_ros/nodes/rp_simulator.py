@@ -15,7 +15,13 @@ Timing
     with the real-time factor achieved.  ``real_time_factor = 0`` means as fast as possible:
     every tick integrates for the whole budget, and the node still publishes once per tick,
     i.e. at ``publish_rate_hz`` of wall time.  The effort is sampled once per tick (by its
-    receipt time) and held over the tick's steps.
+    receipt time) and held over the tick's steps.  A tick later than ``command_timeout`` means
+    this process did not run (descheduled on a loaded machine, SIGSTOP): it integrates one
+    period only.  Integrating the whole gap on one effort would run the plant open loop on a
+    command computed for a state long gone (an effort is an acceleration command: 0.135 s of
+    it once carried the RP arm 0.1 m/s off its controller's v_d).  The rest of the gap is
+    dropped (``lag``), and the effort does not age by it, as a controller's inputs do not age
+    by a stall of the controller.
 
 Stamps
     With ``publish_clock`` true the node publishes rosgraph_msgs/Clock on ``/clock`` with the
@@ -28,10 +34,12 @@ Published data
     ``joint_states``: names ``rp_joint1``, ``rp_joint2``; position ``(q1 [rad], q2 [m])``,
     velocity ``(q1dot [rad/s], q2dot [m/s])`` and effort = the applied ``u = (tau1 [N m],
     f2 [N])`` (zero once the command timed out).  ``constraint_state`` (labels
-    ``h,a_qdot,lambda,kinetic_energy``): ``h(q) = q2 cos q1 - k`` [m], ``A(q) qdot`` [m/s],
-    the multiplier ``lambda`` [N] of the exact constrained dynamics at the published state
-    under the published effort (without the Baumgarte terms, which only steer the numerical
-    drift), and the kinetic energy [J].
+    ``h,a_qdot,lambda,kinetic_energy,stamp``): ``h(q) = q2 cos q1 - k`` [m], ``A(q) qdot``
+    [m/s], the multiplier ``lambda`` [N] of the exact constrained dynamics at the published
+    state under the published effort (without the Baumgarte terms, which only steer the
+    numerical drift), the kinetic energy [J], and the header stamp of the joint_states of the
+    same tick (``sec + 1e-9 nanosec`` [s]): a subscriber pairs the two by it, with any executor
+    (rclpy's EventsExecutor cannot pass the message info that would pair them otherwise).
 
 Faults
     If a step leaves the domain where the constrained dynamics is defined (the core raises
@@ -76,7 +84,7 @@ from robotics2_ros.core.rp_integration import (
 
 QOS_DEPTH = 10
 JOINT_NAMES = RP_JOINT_NAMES
-CONSTRAINT_LABELS = ('h', 'a_qdot', 'lambda', 'kinetic_energy')
+CONSTRAINT_LABELS = ('h', 'a_qdot', 'lambda', 'kinetic_energy', 'stamp')
 
 #: Share of a tick period [1] that the integration of one tick may take.
 COMPUTE_BUDGET_FRACTION = 0.5
@@ -129,7 +137,9 @@ PARAMETERS = rp_model_specs() + [
                   'simulated seconds per wall second; 0 = as fast as possible', low=0.0,
                   high=100.0),
     ParameterSpec('command_timeout', 0.1,
-                  'an effort command older than this (by receipt time) counts as zero',
+                  'an effort command older than this (by receipt time) counts as zero; a tick '
+                  'later than this is a stall of this process: one period integrated, the rest '
+                  'dropped as lag, and the effort does not age by it',
                   unit='s', low=0.0, low_open=True, high=10.0),
     ParameterSpec('publish_clock', False,
                   'publish the simulated time on /clock and stamp joint_states with it',
@@ -247,7 +257,17 @@ class RPSimulator(Node):
         now = time.monotonic()
         elapsed = now - self.last_tick
         self.last_tick = now
-        fresh = now - self.command_time <= self.params['command_timeout']
+        lifetime = self.params['command_timeout']
+        if elapsed > lifetime:
+            # This process did not run: one period integrated, the rest dropped, and the
+            # effort did not age meanwhile.
+            stalled = elapsed - 1e-9 * self.timer.timer_period_ns
+            elapsed -= stalled
+            self.command_time = min(self.command_time + stalled, now)
+            rtf = self.params['real_time_factor']
+            if rtf > 0.0 and not self.paused and self.fault is None:
+                self.dropped_steps += int(stalled * rtf / self.dt)
+        fresh = now - self.command_time <= lifetime
         self.applied = self.command if fresh else (0.0, 0.0)
         if not self.paused and self.fault is None:
             budget = COMPUTE_BUDGET_FRACTION * 1e-9 * self.timer.timer_period_ns
@@ -374,7 +394,8 @@ class RPSimulator(Node):
         msg.velocity = [float(self.state[2]), float(self.state[3])]
         msg.effort = [float(v) for v in self.applied]
         self.pub_joints.publish(msg)
-        self.pub_constraint.publish(float64_array(values, CONSTRAINT_LABELS))
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        self.pub_constraint.publish(float64_array(values + [stamp], CONSTRAINT_LABELS))
         if self.markers.due():
             # The line's force on the end-effector is (lambda, 0): normal to x = k.
             self.pub_markers.publish(rp_arm_markers(

@@ -32,16 +32,23 @@ NS_RP = '/rp'
 #: by priority so that eq. (4) keeps its primary task exact when it saturates (see README).
 CONTROLLER_OVERRIDES = {'joint_velocity_limit': 5.0, 'saturation': 'priority',
                         'command_timeout': 0.2}
-#: The hybrid controller's input timeout in the demo: long enough for a 50 Hz player on a
-#: loaded machine (a stale input halts the command: no sliding, no pressing).
-RP_HYBRID_CONTROLLER_OVERRIDES = {'command_timeout': 0.5}
-#: rp_simulator's effort timeout under the hybrid controller in the demo: five periods of its
+#: The hybrid controller in the demo.  Input timeout long enough for a 50 Hz player on a
+#: loaded machine (a stale input halts the command: no sliding, no pressing).  The scenario's
+#: position reference y_r (the integral of v_d on the player's clock) is shown, not fed back:
+#: over an unstamped topic it carries the player's timing into ydot (kp v_d x the sample's
+#: lateness, 6e-3 m/s for a 20 ms jitter at kp = 100 1/s^2), and after a halt or an
+#: interruption the arm is behind it, which the position loop would make up at the expense of
+#: v_d for seconds (kp / kd x the lag).  The demo grades the velocity and force tracking.
+RP_HYBRID_CONTROLLER_OVERRIDES = {'command_timeout': 0.5, 'position_gain': 0.0}
+#: rp_simulator's effort timeout under the hybrid controller in the demo: three periods of its
 #: 100 Hz loop.  An effort is an acceleration command for the state it answered: held open loop
 #: while the next one is late, it moves the arm off (0.1 s held after a step of v_d carried
-#: ydot 0.4 m/s past v_d; on a plateau 0.2 s held misses v_d by 1e-2 m/s and lambda_d by 2e-2 N,
-#: 50 ms by 7e-4 m/s and 3e-3 N).  Later than this the plant applies zero effort (the force on
-#: the line released, an interruption of the summary) instead of holding it.
-RP_HYBRID_SIMULATOR_OVERRIDES = {'command_timeout': 0.05}
+#: ydot 0.4 m/s past v_d; on a plateau 0.2 s held misses v_d by 1e-2 m/s and lambda_d by 2e-2 N).
+#: Measured in the loop on a loaded machine, lambda_d = -10 N at 0.2 m/s: an effort applied 1 to
+#: 3 periods after its state missed lambda_d by 3.7e-3 N at most, 4 to 6 periods by 5e-3 to
+#: 8.7e-3 N.  Later than this the plant applies zero effort (the force on the line released, an
+#: interruption of the summary) instead of holding it.
+RP_HYBRID_SIMULATOR_OVERRIDES = {'command_timeout': 0.03}
 #: Where the 3R arm starts when the scenario gives no ``initial_positions`` [rad, absolute link
 #: angles, as scenarios give them].
 DEFAULT_INITIAL_POSITIONS = (0.2, 0.9, -0.6)
