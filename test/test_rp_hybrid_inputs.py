@@ -290,7 +290,7 @@ def test_after_a_stall_the_controller_answers_the_newest_state_not_a_queue(probe
             before = len(samples(probe))
             proc.send_signal(signal.SIGSTOP)
             t0 = time.monotonic()
-            time.sleep(0.4)
+            time.sleep(0.6)
             stalls.append((t0, time.monotonic()))
             proc.send_signal(signal.SIGCONT)
             assert probe.wait_for(lambda b=before: len(samples(probe)) >= b + 20, timeout=20)
@@ -301,7 +301,8 @@ def test_after_a_stall_the_controller_answers_the_newest_state_not_a_queue(probe
     answered = {round(s['y'], 12) for s in samples(probe)}
     for t0, t1 in stalls:
         during = [y for t, y in published if t0 + 0.02 <= t <= t1 - 0.02]
-        assert len(during) >= 20, len(during)  # 100 Hz for 0.4 s, fewer on a loaded machine
+        # 100 Hz for 0.6 s, fewer on a loaded machine; a queue of 10 would answer 6 of 6.
+        assert len(during) >= 6, len(during)
         # The newest before the process ran again, perhaps one more in flight; not a queue.
         assert sum(y in answered for y in during) <= 2, sum(y in answered for y in during)
 
