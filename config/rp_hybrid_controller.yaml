@@ -23,6 +23,7 @@
     effort_limits: [20.0, 50.0] # max |tau1| [N m], |f2| [N]; clamped and reported
     command_timeout: 0.1        # [s] older inputs are stale (receipt time)
     stale_input: halt           # halt (v_d = 0, lambda_d = 0, no y_r, integral held) | zero_task
+    predict_state: true         # the law answers the state one control step ahead
     watchdog_rate_hz: 20.0      # [Hz] zero efforts while joint_states are missing
     diagnostics_rate_hz: 1.0    # [Hz]
     executor: events            # rclpy executor: events | single_threaded

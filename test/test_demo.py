@@ -299,17 +299,23 @@ def test_demo_rp_segment_slides_along_the_line_and_back_pressing_as_asked(demo_r
     # 0.4 m asked; a loaded machine stalls the loop now and then (the force released, the
     # slide cut short), so the bound only proves the slide happened.
     assert max(y) > 0.15, 'the end-effector never slid up the line'
-    # Back within a quarter of the 0.4 m excursion: the slide is velocity-controlled (no
-    # position reference in the demo), so the lag at each switch of v_d adds up in y.
+    # Back within a quarter of the 0.4 m excursion: the slide is velocity-controlled (y_r is
+    # sent but not fed back in the demo), so the lag at each switch of v_d adds up in y.
     assert abs(y[-1]) < 0.1, 'the end-effector did not come back'
     force = messages['/rp/contact_force_desired']
     velocity = messages['/rp/line_velocity_desired']
     # A stalled loop (the simulator's effort command timed out: zero applied effort, the force
     # released) is not graded, nor the 0.5 s after it; the summary counts these.
     zero_effort = [t for t, m in messages['/rp/joint_states'] if not any(m.effort)]
+    # Nor a sample while a reference had not come for 0.4 s (the controller's command_timeout
+    # 0.5 s, less the recorder's margin: it halts), nor the 0.5 s after.
+    silent = [(a + 0.4, b + 0.5) for series in (force, velocity)
+              for (a, _), (b, _) in zip(series, series[1:]) if b - a > 0.4]
     graded = {}
     for t, m in messages['/rp/constraint_state']:
         if any(t - 0.5 <= tz <= t + 0.05 for tz in zero_effort):
+            continue
+        if any(a <= t <= b for a, b in silent) or t > max(force[-1][0], velocity[-1][0]) + 0.4:
             continue
         lam_d = steady_reference(force, t)
         if lam_d is not None and lam_d != 0.0 and steady_reference(velocity, t) is not None:

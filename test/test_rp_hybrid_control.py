@@ -15,7 +15,8 @@ import pytest
 from executables import REPO
 from robotics2_ros.core.rp_dynamics import RPArm, RPArmParams
 from robotics2_ros.core.rp_hybrid_control import (
-    HELD, HybridForceMotionLaw, HybridSettings, ideal_effort, line_coordinates, OK, SATURATED)
+    HELD, HybridForceMotionLaw, HybridSettings, ideal_effort, line_coordinates, OK,
+    predicted_state, SATURATED)
 from robotics2_ros.core.rp_integration import consistent_initial_state, RPIntegrator
 from robotics2_ros.tools.hybrid_mismatch_study import mismatch_study, study_table
 
@@ -194,3 +195,22 @@ def test_force_feedback_settles_on_minus_the_model_error_and_is_bounded():
 def test_settings_refuse_bad_values_naming_them(bad):
     with pytest.raises(ValueError, match=next(iter(bad)).split('_')[0]):
         HybridSettings(**bad)
+
+
+@pytest.mark.parametrize('horizon', [0.005, 0.01, 0.02])
+def test_predicted_state_is_the_plants_a_step_later_to_third_order(horizon):
+    # Oracle: the plant integrated (RK4, 1e-4 s steps, projection) under the same effort.
+    arm = RPArm(PARAMS)
+    start = consistent_initial_state(arm, 0.3, 0.4)
+    effort = (1.5, -3.0)
+    q, qdot = predicted_state(arm, start[:2], start[2:], effort, horizon)
+    steps = int(round(horizon / 1e-4))
+    plant = RPIntegrator(arm, 1e-4).run(start, effort, steps)
+    assert abs(q[1] * math.cos(q[0]) - PARAMS.line_x) < 1e-12  # on the line
+    assert abs(-q[1] * math.sin(q[0]) * qdot[0] + math.cos(q[0]) * qdot[1]) < 1e-12
+    # O(h^3) in position, O(h^2) in velocity (the jerk left out), 0.14 h^3 and 0.41 h^2 here.
+    assert np.abs(np.array(q) - plant[:2]).max() < 0.5 * horizon ** 3
+    assert np.abs(np.array(qdot) - plant[2:]).max() < 1.0 * horizon ** 2
+    # Without the effort's acceleration the position is only first-order right: can fail.
+    q0, _ = predicted_state(arm, start[:2], start[2:], None, horizon)
+    assert np.abs(np.array(q0) - plant[:2]).max() > 0.5 * horizon ** 3

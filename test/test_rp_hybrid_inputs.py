@@ -114,7 +114,10 @@ def served(s, q, qdot, v_d, lam_d):
 
 
 def start_alone(suite, probe, **params):
-    suite.start('rp_hybrid_controller', params_file=CONFIG, params={**GRAVITY_PARAM, **params})
+    # The law at the state as measured, which the oracle takes (test_predicted_state_* for
+    # the prediction).
+    suite.start('rp_hybrid_controller', params_file=CONFIG,
+                params={**GRAVITY_PARAM, 'predict_state': 'false', **params})
     probe.subscribe('hybrid_control_state', Float64MultiArray, depth=10000)
     probe.subscribe('/diagnostics', DiagnosticArray, depth=1000)
 
@@ -357,3 +360,35 @@ def test_in_the_loop_a_stale_input_halts_the_arm_where_it_is_and_releases_the_fo
     assert max(abs(lam) for lam in lams) < 0.05, max(abs(lam) for lam in lams)
     # Not by a zero effort: it holds the arm against gravity.
     assert all(any(m.effort) for m in states)
+
+
+def test_in_the_loop_the_force_is_lambda_d_where_the_plant_samples_it(probe, suite):
+    # The plant applies each effort from the state it answered to its next step and reports the
+    # force there: a law answering the state as measured is off by the force's drift over a
+    # step (2.3e-3 N at 100 Hz sliding up from y = 0.2 m at 0.2 m/s, pressing with 10 N, in the
+    # core's model); one answering the state predicted a step ahead is not (predict_state, the
+    # default).
+    suite.start('rp_simulator', params_file=SIM_CONFIG,
+                params={'command_timeout': 0.5, 'initial_q1': 0.2})
+    suite.start('rp_hybrid_controller', params_file=CONFIG, params={'command_timeout': 0.5})
+    probe.subscribe('constraint_state', Float64MultiArray, depth=10000)
+    pubs = {t: probe.publisher(t, Float64) for t in ('line_velocity_desired',
+                                                     'contact_force_desired')}
+    for pub in pubs.values():
+        probe.wait_for_subscribers(pub, timeout=20)
+    probe.wait_for_messages('constraint_state', 1, timeout=20)
+
+    def publish_for(seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            pubs['line_velocity_desired'].publish(Float64(data=0.2))
+            pubs['contact_force_desired'].publish(Float64(data=-10.0))
+            time.sleep(0.02)
+
+    publish_for(0.5)  # transient
+    probe.clear()
+    publish_for(1.0)
+    errors = sorted(abs(m.data[2] + 10.0) for m in probe.received('constraint_state'))
+    assert len(errors) > 30, len(errors)  # 100 Hz for 1 s, fewer on a loaded machine
+    # Late answers (the plant holding an effort longer) add to it now and then: the median.
+    assert errors[len(errors) // 2] < 1e-3, errors[len(errors) // 2]

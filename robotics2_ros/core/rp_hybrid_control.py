@@ -125,6 +125,44 @@ def line_coordinates(q, qdot):
     return q2 * s, q2 * c * dq1 + s * dq2
 
 
+def predicted_state(arm: RPArm, q, qdot, effort, horizon: float):
+    """Return ``(q, qdot)`` on the line ``horizon`` [s] after ``(q, qdot)`` under ``effort``.
+
+    A second-order step of the line coordinate, ``y + ydot h + ydd h^2 / 2`` and
+    ``ydot + ydd h``, with ``ydd`` the model's (``RPArm.acceleration``) under ``effort``
+    ``(tau1 [N m], f2 [N])`` (None: ``ydd = 0``), mapped back onto the line: ``q1 = atan(y / k)``,
+    ``q2 = sqrt(k^2 + y^2)``, ``qdot = t ydot`` with ``t = (cos q1 / q2, sin q1)``.  The state
+    reached is on the constraint exactly (``h = 0``, ``A qdot = 0``); it differs from the
+    plant's by ``O(h^3)`` in position, ``O(h^2)`` in velocity.
+
+    Raises:
+        ConstraintDomainError, ArithmeticError, ValueError: a state or effort the model cannot
+            take.
+
+    Example
+    -------
+    >>> from robotics2_ros.core.rp_dynamics import RPArmParams
+    >>> arm = RPArm(RPArmParams(0.5, 0.2, 2.0, 0.3, 1.0))
+    >>> q, qdot = predicted_state(arm, (0.0, 1.0), (0.1, 0.0), None, 0.5)
+    >>> round(line_coordinates(q, qdot)[0], 12)
+    0.05
+    """
+    q1, q2 = float(q[0]), float(q[1])
+    dq1, dq2 = float(qdot[0]), float(qdot[1])
+    y, ydot = line_coordinates((q1, q2), (dq1, dq2))
+    ydd = 0.0
+    if effort is not None:
+        qdd1, qdd2, _ = arm.acceleration(q1, q2, dq1, dq2, float(effort[0]), float(effort[1]))
+        s, c = math.sin(q1), math.cos(q1)
+        ydd = q2 * c * qdd1 + s * qdd2 + 2.0 * c * dq1 * dq2 - q2 * s * dq1 * dq1
+    y += horizon * (ydot + 0.5 * horizon * ydd)
+    ydot += horizon * ydd
+    k = arm.params.line_x
+    p1, p2 = math.atan2(y, k), math.hypot(k, y)
+    arm.check_domain((p1, p2))
+    return (p1, p2), (math.cos(p1) / p2 * ydot, math.sin(p1) * ydot)
+
+
 def ideal_effort(arm: RPArm, q, qdot, ydd_command: float, lambda_command: float) -> tuple:
     """Return ``u = (tau1 [N m], f2 [N])`` that gives ``ydd = ydd_command``, ``lambda_command``.
 

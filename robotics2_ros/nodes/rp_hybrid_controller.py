@@ -2,9 +2,11 @@
 
 Plumbing around ``robotics2_ros.core.rp_hybrid_control.HybridForceMotionLaw`` (the law and its
 derivation: ``docs/hybrid-control.md``), in the namespace of ``rp_simulator``. For every
-``joint_states`` message it hands the law the state, the fresh references and the fresh measured
-multiplier, and publishes the effort ``[tau1 N m, f2 N]`` on ``effort_commands`` (the topic
-rp_simulator listens to) and the labelled ``hybrid_control_state`` for plots.
+``joint_states`` message it hands the law the state (``predict_state``: predicted one control
+step ahead, where the plant samples what it reports; the newest state only, never a queue of
+them), the fresh references and the fresh measured multiplier, and publishes the effort
+``[tau1 N m, f2 N]`` on ``effort_commands`` (the topic rp_simulator listens to) and the
+labelled ``hybrid_control_state`` for plots.
 
 Inputs (std_msgs/Float64 unless said): ``line_velocity_desired`` (v_d [m/s], the desired
 ``ydot`` of the end-effector along the line, ``y = q2 sin q1``), ``line_position_reference``
@@ -56,10 +58,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from robotics2_ros.core.rp_hybrid_control import (
-    HELD, HybridForceMotionLaw, HybridSettings, SATURATED)
-from robotics2_ros.ros.control_timing import StallClock
+    HELD, HybridForceMotionLaw, HybridSettings, line_coordinates, predicted_state, SATURATED)
+from robotics2_ros.ros.control_timing import ControlStep, StallClock
 from robotics2_ros.ros.conversions import (
-    diagnostic_status, float64_array, InputError, JointStateReader, read_finite)
+    diagnostic_status, float64_array, InputError, JointStateReader, read_finite, stamp_ns)
 from robotics2_ros.ros.input_freshness import InputFreshness, STALE_INPUT_POLICIES
 from robotics2_ros.ros.parameters import ConfigurationError, declare_parameters, ParameterSpec
 from robotics2_ros.ros.rp_parameters import build_model, RP_JOINT_NAMES, rp_model_specs
@@ -117,6 +119,11 @@ PARAMETERS = rp_model_specs() + [
                   '= 0, no position reference, the force integral held) or zero_task (only the '
                   'stale input counts as absent, the others served)',
                   choices=STALE_INPUT_POLICIES),
+    ParameterSpec('predict_state', True,
+                  'true: the law answers the state predicted one control step ahead (the '
+                  'plant applies the effort from the state answered to its next step, where it '
+                  'samples the state and the force it reports; the step is the median interval '
+                  'of joint_states stamps); false: the state as measured'),
     ParameterSpec('watchdog_rate_hz', 20.0,
                   'rate at which zero efforts are sent while joint_states are missing (a stall '
                   'of the node itself does not count)', unit='Hz',
@@ -162,6 +169,7 @@ class RPHybridController(Node):
         self.reader = JointStateReader(RP_JOINT_NAMES)
         self.log = ThrottledLog(self.get_logger())
         self.freshness = InputFreshness(INPUTS, p['command_timeout'], p['stale_input'])
+        self.step = ControlStep(longest=p['command_timeout'])
         self.integral = 0.0
         self.last_joint_states = -math.inf  # monotonic receipt time [s] of the last one
         self.watchdog_active = False
@@ -202,6 +210,7 @@ class RPHybridController(Node):
             self.law = self.law.with_settings(hybrid_settings(self.params))
         if names & {'command_timeout', 'stale_input'}:
             self.freshness.timeout = self.params['command_timeout']
+            self.step.longest = self.params['command_timeout']
             self.freshness.policy = self.params['stale_input']
         if 'watchdog_rate_hz' in names:
             self.watchdog.timer_period_ns = int(1e9 / self.params['watchdog_rate_hz'])
@@ -304,9 +313,20 @@ class RPHybridController(Node):
             self.log.warn(f'stale input {_describe(stale)}: it counts as absent (stale_input: '
                           'zero_task)', key='stale')
         effort = list(msg.effort)
-        self.last_plant = (_stamp_s(msg.header.stamp), (q, qdot, effort) if len(effort) == 2
-                           and all(math.isfinite(v) for v in effort) else None)
+        if not (len(effort) == 2 and all(math.isfinite(v) for v in effort)):
+            effort = None
+        self.last_plant = (_stamp_s(msg.header.stamp), (q, qdot, effort)
+                           if effort is not None else None)
         self._pair()
+        state_ns = stamp_ns(msg.header)
+        step = self.step.update(mono if state_ns is None else state_ns * 1e-9)
+        horizon = step if step is not None and self.params['predict_state'] else 0.0
+        q_law, qdot_law = q, qdot
+        if horizon:
+            try:
+                q_law, qdot_law = predicted_state(self.law.arm, q, qdot, effort, horizon)
+            except (ArithmeticError, ValueError):
+                horizon = 0.0  # the law judges the state as measured
         # Each measurement is integrated once: joint_states can arrive in bursts with no new
         # constraint_state between them.  A halted command, or one without a fresh measured
         # lambda, holds the integral (the measurement is dropped).
@@ -326,7 +346,8 @@ class RPHybridController(Node):
             # or a late sample would pull the arm back by kp v_d x the sample's age (at kp =
             # 100 1/s^2, a 20 ms late sample at 0.2 m/s is a 0.4 m/s^2 pull).
             y_r += v_d * self.freshness.age(POSITION, mono, 0)
-        command = self.law.compute(q, qdot, v_d, lam_d, position_reference=y_r,
+        command = self.law.compute(q_law, qdot_law, v_d, lam_d,
+                                   position_reference=None if y_r is None else y_r + v_d * horizon,
                                    force_error=error, force_integral=self.integral, dt=dt)
         self.integral = command.force_integral
         self.last_command = command
@@ -344,9 +365,11 @@ class RPHybridController(Node):
         if not self.pub_state.get_subscription_count():
             return
         nan = math.nan
+        # As measured: the state answered, not the one predicted.
+        y, ydot = line_coordinates(q, qdot)
         self.pub_state.publish(float64_array((
-            command.y, command.ydot, nan if y_r is None else y_r, v_d,
-            nan if y_r is None else y_r - command.y, v_d - command.ydot, lam_d,
+            y, ydot, nan if y_r is None else y_r, v_d,
+            nan if y_r is None else y_r - y, v_d - ydot, lam_d,
             command.lambda_command, nan if lam_m is None else lam_m, command.force_integral,
             command.effort[0], command.effort[1], STATUS_CODES[status]),
             STATE_LABELS))
