@@ -70,7 +70,8 @@ SUITE_NODES: Dict[str, SuiteNode] = {
     'rp_hybrid_controller': SuiteNode(
         'rp_hybrid_controller',
         ('velocity_gain', 'position_gain', 'force_integral_gain', 'force_integral_limit',
-         'effort_limits', 'command_timeout', 'diagnostics_rate_hz'),
+         'effort_limits', 'command_timeout', 'stale_input', 'watchdog_rate_hz', 'predict_state',
+         'diagnostics_rate_hz', 'executor'),
         shared=('rp_model',)),
     'command_watchdog': SuiteNode(
         'command_watchdog', ('command_timeout', 'rate_hz', 'num_joints', 'executor')),
