@@ -25,3 +25,4 @@ rp_simulator:
     command_timeout: 0.1        # [s] an older effort command counts as zero
     frame_id: base_link         # frame of markers
     markers_rate_hz: 10.0       # [Hz] markers at most this often (wall), 0 = off
+    executor: single_threaded   # single_threaded | events (read at start-up)
