@@ -30,18 +30,25 @@ solved with the seed's dynamically consistent projection::
 
 The module holds a fixed, immutable model (``RPArm``, built from ``RPArmParams``) and the
 drift-control choice (``Stabilization``). Every formula is written once, on plain floats:
-``_make_terms`` gives ``h, B, c, g, A, Adot`` and ``_solve_constrained`` eliminates the
-multiplier (the only evaluation of ``A_B^#``). The scalar kernels for integrator hot loops
-(``RPArm.acceleration``, ``acceleration_kernel``, ``projection_kernel``) call them directly;
-the numpy API for analysis and tests (``inertia_matrix``, ``weighted_pseudoinverse``,
-``constrained_dynamics``, ...) wraps their results in arrays. It never imports rclpy.
+``_terms`` gives ``h, B, c, g, A, Adot`` and ``_solve_constrained`` eliminates the
+multiplier (the only evaluation of ``A_B^#``); ``_exact_acceleration``,
+``_baumgarte_acceleration`` and ``_project`` compose them. The scalar kernels for hot loops
+(``RPArm.terms``, ``acceleration``, ``acceleration_kernel``, ``projection_kernel``) are
+generated from those functions by ``codegen`` (one function each, no call per formula, the
+model's constants as literals; bit for bit what the functions return), and the integrator
+inlines the same sources into its step loop (``acceleration_source``, ``projection_source``).
+The numpy API for analysis and tests (``inertia_matrix``, ``weighted_pseudoinverse``,
+``constrained_dynamics``, ...) wraps the kernels' results in arrays. It never imports rclpy.
 """
 
 from collections import namedtuple
 from dataclasses import dataclass
+import functools
 import math
 
 import numpy as np
+
+from robotics2_ros.core import codegen
 
 #: Margin [rad] kept from the singular line ``|q1| = pi/2``: valid states have
 #: ``|q1| <= pi/2 - Q1_DOMAIN_MARGIN``. At the margin ``q2 = k / cos q1 ~ 1e6 k``, far beyond
@@ -264,43 +271,52 @@ def _state_vector(value, name):
     return vector
 
 
-#: Names of the model terms, in the order ``_make_terms`` returns them (all floats, SI):
+#: Names of the model terms, in the order ``_terms`` returns them (all floats, SI):
 #: ``h`` [m]; ``B = diag(b11 [kg m^2], b22 [kg])``; ``c`` and ``g`` [N m, N]; ``A`` [m, 1];
 #: ``Adot`` [m/s, 1/s].
 _ModelTerms = namedtuple(
     '_ModelTerms', ('h', 'b11', 'b22', 'c1', 'c2', 'g1', 'g2', 'a1', 'a2', 'adot1', 'adot2'))
 
+#: The constants of the formulas, from ``RPArmParams`` (``_model_constants``): ``inertia =
+#: I1 + m1 d_c1^2 + I2`` [kg m^2], ``m2`` [kg], ``d`` [m], ``k`` [m], ``first_moment_1 =
+#: m1 d_c1`` [kg m], ``gx, gy`` [m/s^2], and ``has_gravity`` (bool: ``(gx, gy) != (0, 0)``).
+_ModelConstants = namedtuple(
+    '_ModelConstants', ('inertia', 'm2', 'd', 'k', 'first_moment_1', 'gx', 'gy', 'has_gravity'))
 
-def _make_terms(params):
-    """Build ``terms(q1, q2, dq1, dq2)``, the one place where the model's formulas are written.
+#: Baumgarte gains as the constraint row uses them: ``2 alpha`` [1/s], ``beta^2`` [1/s^2].
+_BaumgarteGains = namedtuple('_BaumgarteGains', ('two_alpha', 'beta_sq'))
 
-    It returns the plain tuple ``(h, b11, b22, c1, c2, g1, g2, a1, a2, adot1, adot2)`` (field
-    order of ``_ModelTerms``) on Python floats: the scalar kernels unpack it without numpy, the
-    numpy API wraps it in arrays.
-    """
-    inertia = params.effective_link1_inertia + params.link2_inertia
-    m2 = params.link2_mass
-    d = params.link2_com_offset
-    k = params.line_x
-    first_moment_1 = params.link1_mass * params.link1_com_distance
+
+def _model_constants(params):
     gx, gy = params.gravity
-    cos = math.cos
-    sin = math.sin
+    return _ModelConstants(
+        params.effective_link1_inertia + params.link2_inertia, params.link2_mass,
+        params.link2_com_offset, params.line_x,
+        params.link1_mass * params.link1_com_distance, gx, gy, gx != 0.0 or gy != 0.0)
 
-    def terms(q1, q2, dq1, dq2):
-        c = cos(q1)
-        s = sin(q1)
-        m2r = m2 * (q2 - d)
-        # g = dU/dq with U = -m1 g.p_c1 - m2 g.p_c2, p_c2 = (q2 - d)(cos q1, sin q1).
-        moment = first_moment_1 + m2r
-        return (q2 * c - k,
-                inertia + m2r * (q2 - d), m2,
-                2.0 * m2r * dq1 * dq2, -m2r * dq1 * dq1,
-                -moment * (gy * c - gx * s), -m2 * (gx * c + gy * s),
-                -q2 * s, c,
-                -dq2 * s - q2 * c * dq1, -s * dq1)
 
-    return terms
+# The functions below up to RPArm are the model, written once. They are plain Python (call them
+# with a ``_ModelConstants`` to evaluate them directly), and also straight-line sources that
+# ``codegen`` inlines into the generated kernels and integrator loops, constants as literals.
+def _terms(q1, q2, dq1, dq2, p):
+    """Return ``(h, b11, b22, c1, c2, g1, g2, a1, a2, adot1, adot2)`` (``_ModelTerms`` order).
+
+    The one place where the model's formulas are written; ``p`` is a ``_ModelConstants``.
+    """
+    c = math.cos(q1)
+    s = math.sin(q1)
+    m2r = p.m2 * (q2 - p.d)
+    # g = dU/dq with U = -m1 g.p_c1 - m2 g.p_c2, p_c2 = (q2 - d)(cos q1, sin q1). Exactly 0 on
+    # a horizontal plane (the default): the generated kernels then skip it, as ``x - 0.0``.
+    moment = p.first_moment_1 + m2r
+    g1 = -moment * (p.gy * c - p.gx * s) if p.has_gravity else 0.0
+    g2 = -p.m2 * (p.gx * c + p.gy * s) if p.has_gravity else 0.0
+    return (q2 * c - p.k,
+            p.inertia + m2r * (q2 - p.d), p.m2,
+            2.0 * m2r * dq1 * dq2, -m2r * dq1 * dq1,
+            g1, g2,
+            -q2 * s, c,
+            -dq2 * s - q2 * c * dq1, -s * dq1)
 
 
 def _solve_constrained(b11, b22, a1, a2, f1, f2, r):
@@ -319,26 +335,30 @@ def _solve_constrained(b11, b22, a1, a2, f1, f2, r):
     return f1 / b11 + x1 * lam, f2 / b22 + x2 * lam, lam
 
 
-def _make_acceleration_kernel(terms, two_alpha, beta_sq):
-    """Build the scalar constrained-acceleration function (see ``RPArm.acceleration_kernel``).
+def _exact_acceleration(q1, q2, dq1, dq2, tau1, f2, p):
+    """Return ``(q1dd, q2dd, lambda)`` of the exact constraint row ``A qdd = -Adot qdot``."""
+    _, b11, b22, c1, c2, g1, g2, a1, a2, ad1, ad2 = _terms(q1, q2, dq1, dq2, p)
+    return _solve_constrained(b11, b22, a1, a2, tau1 - c1 - g1, f2 - c2 - g2,
+                              -(ad1 * dq1 + ad2 * dq2))
 
-    The constraint row is ``A qdd = -Adot qdot - two_alpha A qdot - beta_sq h``; without gains
-    the kernel skips the Baumgarte terms instead of multiplying them by zero.
+
+def _baumgarte_acceleration(q1, q2, dq1, dq2, tau1, f2, p, gains):
+    """Return ``(q1dd, q2dd, lambda)`` of ``A qdd = -Adot qdot - 2 alpha A qdot - beta^2 h``.
+
+    ``gains`` is a ``_BaumgarteGains``; the exact row is ``_exact_acceleration`` (which skips
+    these terms instead of multiplying them by zero).
     """
-    solve = _solve_constrained
+    h, b11, b22, c1, c2, g1, g2, a1, a2, ad1, ad2 = _terms(q1, q2, dq1, dq2, p)
+    r = -(ad1 * dq1 + ad2 * dq2) - gains.two_alpha * (a1 * dq1 + a2 * dq2) - gains.beta_sq * h
+    return _solve_constrained(b11, b22, a1, a2, tau1 - c1 - g1, f2 - c2 - g2, r)
 
-    if two_alpha == 0.0 and beta_sq == 0.0:
-        def kernel(q1, q2, dq1, dq2, tau1, f2):
-            _, b11, b22, c1, c2, g1, g2, a1, a2, ad1, ad2 = terms(q1, q2, dq1, dq2)
-            return solve(b11, b22, a1, a2, tau1 - c1 - g1, f2 - c2 - g2,
-                         -(ad1 * dq1 + ad2 * dq2))
-    else:
-        def kernel(q1, q2, dq1, dq2, tau1, f2):
-            h, b11, b22, c1, c2, g1, g2, a1, a2, ad1, ad2 = terms(q1, q2, dq1, dq2)
-            r = -(ad1 * dq1 + ad2 * dq2) - two_alpha * (a1 * dq1 + a2 * dq2) - beta_sq * h
-            return solve(b11, b22, a1, a2, tau1 - c1 - g1, f2 - c2 - g2, r)
 
-    return kernel
+def _project(q1, dq1, dq2, p):
+    """Return ``(q1, q2, dq1, dq2)`` on ``h = 0``, ``A qdot = 0`` (see ``projection_kernel``)."""
+    q2 = p.k / math.cos(q1)
+    _, b11, b22, _, _, _, _, a1, a2, _, _ = _terms(q1, q2, 0.0, 0.0, p)
+    v1, v2, _ = _solve_constrained(b11, b22, a1, a2, b11 * dq1, b22 * dq2, 0.0)
+    return q1, q2, v1, v2
 
 
 class RPArm:
@@ -351,9 +371,10 @@ class RPArm:
     ``consistent_state``) call ``check_domain``; the others are the plain model functions,
     defined for every finite ``q``.
 
-    One source: ``B, c, g, h, A, Adot`` are written once (``_make_terms``) and ``A_B^#`` once
-    (``_solve_constrained``); the numpy methods wrap those scalars in arrays, and the scalar
-    kernels (``acceleration_kernel``, ``projection_kernel``) call them without numpy.
+    One source: ``B, c, g, h, A, Adot`` are written once (``_terms``) and ``A_B^#`` once
+    (``_solve_constrained``); the scalar kernels (``terms``, ``acceleration_kernel``,
+    ``projection_kernel``) are generated from them with this model's constants inlined
+    (``codegen``), and the numpy methods wrap the kernels' scalars in arrays.
 
     Example
     -------
@@ -363,16 +384,33 @@ class RPArm:
     True
     """
 
-    __slots__ = ('_kernel', '_params', '_terms')
+    __slots__ = ('_constants', '_exact', '_generated', '_params', '_project', '_terms')
 
     def __init__(self, params):
         """Build the model from ``params`` (an ``RPArmParams``)."""
         if not isinstance(params, RPArmParams):
             raise TypeError(f'params must be an RPArmParams, got {type(params).__name__}')
-        terms = _make_terms(params)
         object.__setattr__(self, '_params', params)
-        object.__setattr__(self, '_terms', terms)
-        object.__setattr__(self, '_kernel', _make_acceleration_kernel(terms, 0.0, 0.0))
+        object.__setattr__(self, '_constants', _model_constants(params))
+        # Kernels are generated on first use (a few ms each), then kept: a cache, not state.
+        # The three of the hot paths get a slot each, the Baumgarte kernels a dict.
+        object.__setattr__(self, '_generated', {})
+        for slot in ('_exact', '_project', '_terms'):
+            object.__setattr__(self, slot, None)
+
+    def _kernel(self, source, name, slot=None):
+        """Return the generated function of ``source`` (a partial of a formula function)."""
+        key = (source.func, repr(sorted(source.keywords.items())))
+        kernel = self._generated.get(key)
+        if kernel is None:
+            kernel = self._generated[key] = _generate(source.func, name, key[1],
+                                                      **source.keywords)
+            if slot is not None:
+                object.__setattr__(self, slot, kernel)
+        return kernel
+
+    def _exact_kernel(self):
+        return self._exact or self._kernel(self.acceleration_source(), 'acceleration', '_exact')
 
     def __setattr__(self, name, value):
         """Refuse every assignment: the model is immutable."""
@@ -388,10 +426,14 @@ class RPArm:
         return self._params
 
     def _terms_at(self, q, qdot=(0.0, 0.0)):
-        """Return the ``_ModelTerms`` at ``(q, qdot)`` (validated shapes, finite values)."""
+        """Return the ``_ModelTerms`` at ``(q, qdot)`` (validated shapes, finite values).
+
+        It calls the formula function itself: the same numbers as the generated ``terms``.
+        """
         q1, q2 = _state_vector(q, 'q')
         dq1, dq2 = _state_vector(qdot, 'qdot')
-        return _ModelTerms._make(self._terms(float(q1), float(q2), float(dq1), float(dq2)))
+        return _ModelTerms._make(
+            _terms(float(q1), float(q2), float(dq1), float(dq2), self._constants))
 
     def terms(self, q1, q2, dq1, dq2):
         """Return the model terms at a state as a namedtuple of Python floats (scalar path).
@@ -401,7 +443,9 @@ class RPArm:
         ``Adot`` [m/s, 1/s]; the same numbers the numpy methods return, for callers that run
         at a controller's rate. No validation: pass finite floats.
         """
-        return _ModelTerms._make(self._terms(q1, q2, dq1, dq2))
+        terms = self._terms or self._kernel(
+            functools.partial(_terms, p=self._constants), 'terms', '_terms')
+        return _ModelTerms._make(terms(q1, q2, dq1, dq2))
 
     # ----------------------------------------------------------------- domain
     @staticmethod
@@ -576,8 +620,8 @@ class RPArm:
             raise ValueError(f'u = (tau1, f2) must be 2 finite numbers, got {u.tolist()!r}')
         t = self._terms_at(q, qdot)
         q1, q2 = (float(v) for v in q)
-        ddq1, ddq2, lam = self._kernel(q1, q2, float(qdot[0]), float(qdot[1]),
-                                       float(u[0]), float(u[1]))
+        ddq1, ddq2, lam = self._exact_kernel()(q1, q2, float(qdot[0]), float(qdot[1]),
+                                               float(u[0]), float(u[1]))
         return ConstrainedDynamics(
             qddot=_readonly(np.array([ddq1, ddq2])),
             multiplier=lam,
@@ -603,7 +647,7 @@ class RPArm:
         >>> [round(v, 4) for v in arm.acceleration(0.0, 1.0, 0.0, 0.0, 1.68, 0.0)]
         [1.0, 0.0, 0.0]
         """
-        return self._kernel(q1, q2, dq1, dq2, tau1, f2)
+        return (self._exact or self._exact_kernel())(q1, q2, dq1, dq2, tau1, f2)
 
     def acceleration_kernel(self, stabilization=None):
         """Return the hot-loop function ``kernel(q1, q2, dq1, dq2, tau1, f2)``.
@@ -617,15 +661,26 @@ class RPArm:
         ----------
         stabilization : Stabilization or None
         """
-        if stabilization is None:
-            return self._kernel
-        if not isinstance(stabilization, Stabilization):
+        source = self.acceleration_source(stabilization)
+        if source.func is _exact_acceleration:
+            return self._exact_kernel()
+        return self._kernel(source, 'acceleration')
+
+    def acceleration_source(self, stabilization=None):
+        """Return the source of ``acceleration_kernel(stabilization)``, for code generators.
+
+        A ``functools.partial`` of the model's formula functions with this model's constants
+        (and the Baumgarte gains) bound: an accepted source of ``codegen``, which the
+        integrator inlines into its step loop; it can also be called as it is, slowly, with the
+        kernel's arguments, and returns the kernel's numbers bit for bit.
+        """
+        if stabilization is not None and not isinstance(stabilization, Stabilization):
             raise TypeError(
                 f'stabilization must be a Stabilization, got {type(stabilization).__name__}')
-        if stabilization.mode != 'baumgarte':
-            return self._kernel
-        return _make_acceleration_kernel(
-            self._terms, 2.0 * stabilization.alpha, stabilization.beta ** 2)
+        if stabilization is None or stabilization.mode != 'baumgarte':
+            return functools.partial(_exact_acceleration, p=self._constants)
+        gains = _BaumgarteGains(2.0 * stabilization.alpha, stabilization.beta ** 2)
+        return functools.partial(_baumgarte_acceleration, p=self._constants, gains=gains)
 
     def projection_kernel(self):
         """Return ``project(q1, dq1, dq2) -> (q1, q2, dq1, dq2)`` on Python floats.
@@ -640,18 +695,25 @@ class RPArm:
         kinetic-energy norm), by the same elimination as the dynamics: ``B v = B qdot +
         A^T mu``, ``A v = 0``. No domain check.
         """
-        terms = self._terms
-        solve = _solve_constrained
-        k = self._params.line_x
-        cos = math.cos
+        return self._project or self._kernel(self.projection_source(), 'project', '_project')
 
-        def project(q1, dq1, dq2):
-            q2 = k / cos(q1)
-            _, b11, b22, _, _, _, _, a1, a2, _, _ = terms(q1, q2, 0.0, 0.0)
-            v1, v2, _ = solve(b11, b22, a1, a2, b11 * dq1, b22 * dq2, 0.0)
-            return q1, q2, v1, v2
+    def projection_source(self):
+        """Return the source of ``projection_kernel()``, for code generators.
 
-        return project
+        As ``acceleration_source``: a ``functools.partial`` of ``_project`` with this model's
+        constants bound.
+        """
+        return functools.partial(_project, p=self._constants)
+
+
+@functools.lru_cache(maxsize=64)
+def _generate(function, name, key, **constants):
+    """Return ``function`` with ``constants`` bound, generated (``codegen``).
+
+    Cached by ``key``, the repr of the constants (which tells 0.0 from -0.0), so models with
+    equal parameters share their kernels.
+    """
+    return codegen.compile_function(functools.partial(function, **constants), name)
 
 
 def _check_q1(q1):

@@ -23,8 +23,10 @@ Never imports rclpy.
 """
 
 from dataclasses import dataclass
+import functools
 import math
 
+from robotics2_ros.core import codegen
 from robotics2_ros.core.rp_dynamics import (
     ConstraintDomainError, DEFAULT_BAUMGARTE_ALPHA, DEFAULT_BAUMGARTE_BETA, Q1_LIMIT, RPArm,
     Stabilization, STABILIZATION_MODES)
@@ -145,7 +147,7 @@ class RPIntegrator:
     True
     """
 
-    __slots__ = ('_arm', '_dt', '_integrator', '_stabilization', '_step')
+    __slots__ = ('_arm', '_dt', '_integrator', '_run', '_stabilization')
 
     def __init__(self, arm, dt, integrator='rk4', stabilization=None):
         """Validate the configuration and build the step function."""
@@ -174,7 +176,9 @@ class RPIntegrator:
         object.__setattr__(self, '_dt', dt)
         object.__setattr__(self, '_integrator', integrator)
         object.__setattr__(self, '_stabilization', stabilization)
-        object.__setattr__(self, '_step', _make_step(arm, dt, integrator, stabilization))
+        object.__setattr__(self, '_run', _make_run(
+            arm.params, dt, integrator, stabilization,
+            key=repr((arm.params, dt, integrator, stabilization))))
 
     def __setattr__(self, name, value):
         """Refuse every assignment: the configuration is immutable."""
@@ -224,29 +228,15 @@ class RPIntegrator:
         """
         q1, q2, dq1, dq2 = state
         tau1, f2 = u
-        try:
-            return self._step(float(q1), float(q2), float(dq1), float(dq2),
-                              float(tau1), float(f2))
-        except ConstraintDomainError:
-            raise
-        except (ArithmeticError, ValueError) as exc:
-            raise _domain_error(state, u, exc) from exc
+        return self._run(float(q1), float(q2), float(dq1), float(dq2), float(tau1), float(f2),
+                         1)
 
     def run(self, state, u, n_steps):
         """Apply ``step`` ``n_steps`` times with the constant input ``u``; return the state."""
         if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 0:
             raise ValueError(f'n_steps must be an int >= 0, got {n_steps!r}')
-        step = self._step
         q1, q2, dq1, dq2 = (float(v) for v in state)
-        tau1, f2 = float(u[0]), float(u[1])
-        try:
-            for _ in range(n_steps):
-                q1, q2, dq1, dq2 = step(q1, q2, dq1, dq2, tau1, f2)
-        except ConstraintDomainError:
-            raise
-        except (ArithmeticError, ValueError) as exc:
-            raise _domain_error((q1, q2, dq1, dq2), u, exc) from exc
-        return q1, q2, dq1, dq2
+        return self._run(q1, q2, dq1, dq2, float(u[0]), float(u[1]), n_steps)
 
 
 def step(arm, state, u, dt, integrator='rk4', stabilization=None):
@@ -275,53 +265,94 @@ def project_state(arm, state):
     return arm.projection_kernel()(q1, dq1, dq2)
 
 
-def _make_step(arm, dt, integrator, stabilization):
-    """Return ``step(q1, q2, dq1, dq2, tau1, f2) -> (q1, q2, dq1, dq2)`` on plain floats."""
-    kernel = arm.acceleration_kernel(stabilization)
-    q1_limit = Q1_LIMIT
+# The integration schemes, as straight-line sources for ``codegen`` (``acceleration`` is the
+# model's kernel source, inlined at each stage; ``dt`` [s] becomes a literal). They return the
+# new state before drift control.
+def _rk4(q1, q2, dq1, dq2, tau1, f2, acceleration, dt):
     half_dt = 0.5 * dt
     sixth_dt = dt / 6.0
+    a1, a2, _ = acceleration(q1, q2, dq1, dq2, tau1, f2)
+    v1b = dq1 + half_dt * a1
+    v2b = dq2 + half_dt * a2
+    b1, b2, _ = acceleration(q1 + half_dt * dq1, q2 + half_dt * dq2, v1b, v2b, tau1, f2)
+    v1c = dq1 + half_dt * b1
+    v2c = dq2 + half_dt * b2
+    c1, c2, _ = acceleration(q1 + half_dt * v1b, q2 + half_dt * v2b, v1c, v2c, tau1, f2)
+    v1d = dq1 + dt * c1
+    v2d = dq2 + dt * c2
+    d1, d2, _ = acceleration(q1 + dt * v1c, q2 + dt * v2c, v1d, v2d, tau1, f2)
+    return (q1 + sixth_dt * (dq1 + 2.0 * (v1b + v1c) + v1d),
+            q2 + sixth_dt * (dq2 + 2.0 * (v2b + v2c) + v2d),
+            dq1 + sixth_dt * (a1 + 2.0 * (b1 + c1) + d1),
+            dq2 + sixth_dt * (a2 + 2.0 * (b2 + c2) + d2))
 
-    project = arm.projection_kernel() if stabilization.mode == 'projection' else None
 
-    def finish(q1, q2, dq1, dq2, tau1, f2):
-        if not (abs(q1) <= q1_limit and 0.0 < q2 < _INF
-                and abs(dq1) < _INF and abs(dq2) < _INF):
-            raise _domain_error((q1, q2, dq1, dq2), (tau1, f2))
-        if project is not None:
-            return project(q1, dq1, dq2)
-        return q1, q2, dq1, dq2
+def _semi_implicit_euler(q1, q2, dq1, dq2, tau1, f2, acceleration, dt):
+    a1, a2, _ = acceleration(q1, q2, dq1, dq2, tau1, f2)
+    v1 = dq1 + dt * a1
+    v2 = dq2 + dt * a2
+    return q1 + dt * v1, q2 + dt * v2, v1, v2
 
-    if integrator == 'rk4':
-        def step_fn(q1, q2, dq1, dq2, tau1, f2):
-            a1, a2, _ = kernel(q1, q2, dq1, dq2, tau1, f2)
-            v1b = dq1 + half_dt * a1
-            v2b = dq2 + half_dt * a2
-            b1, b2, _ = kernel(q1 + half_dt * dq1, q2 + half_dt * dq2, v1b, v2b,
-                               tau1, f2)
-            v1c = dq1 + half_dt * b1
-            v2c = dq2 + half_dt * b2
-            c1, c2, _ = kernel(q1 + half_dt * v1b, q2 + half_dt * v2b, v1c, v2c,
-                               tau1, f2)
-            v1d = dq1 + dt * c1
-            v2d = dq2 + dt * c2
-            d1, d2, _ = kernel(q1 + dt * v1c, q2 + dt * v2c, v1d, v2d,
-                               tau1, f2)
-            return finish(
-                q1 + sixth_dt * (dq1 + 2.0 * (v1b + v1c) + v1d),
-                q2 + sixth_dt * (dq2 + 2.0 * (v2b + v2c) + v2d),
-                dq1 + sixth_dt * (a1 + 2.0 * (b1 + c1) + d1),
-                dq2 + sixth_dt * (a2 + 2.0 * (b2 + c2) + d2),
-                tau1, f2)
-    elif integrator == 'semi_implicit_euler':
-        def step_fn(q1, q2, dq1, dq2, tau1, f2):
-            a1, a2, _ = kernel(q1, q2, dq1, dq2, tau1, f2)
-            dq1 += dt * a1
-            dq2 += dt * a2
-            return finish(q1 + dt * dq1, q2 + dt * dq2, dq1, dq2, tau1, f2)
+
+def _euler(q1, q2, dq1, dq2, tau1, f2, acceleration, dt):
+    a1, a2, _ = acceleration(q1, q2, dq1, dq2, tau1, f2)
+    return q1 + dt * dq1, q2 + dt * dq2, dq1 + dt * a1, dq2 + dt * a2
+
+
+_SCHEMES = {'rk4': _rk4, 'semi_implicit_euler': _semi_implicit_euler, 'euler': _euler}
+
+#: The generated loop: ``n_steps`` steps of the scheme, the domain check of each new state,
+#: then the drift control. A failed step raises with the state it produced (domain) or, for an
+#: arithmetic error, with the last valid one.
+_RUN_TEMPLATE = """\
+def run(q1, q2, dq1, dq2, tau1, f2, n_steps):
+    try:
+        for _ in range(n_steps):
+{step}
+            if not (-q1_limit <= {n1} <= q1_limit and 0.0 < {n2} < inf
+                    and -inf < {n3} < inf and -inf < {n4} < inf):
+                raise domain_error(({n1}, {n2}, {n3}, {n4}), (tau1, f2))
+{project}
+            q1, q2, dq1, dq2 = {p1}, {p2}, {p3}, {p4}
+    except ConstraintDomainError:
+        raise
+    except (ArithmeticError, ValueError) as exc:
+        raise domain_error((q1, q2, dq1, dq2), (tau1, f2), exc) from exc
+    return q1, q2, dq1, dq2
+"""
+
+_RUN_NAMES = ('q1', 'q2', 'dq1', 'dq2', 'tau1', 'f2', 'n_steps', 'exc', 'run')
+
+
+@functools.lru_cache(maxsize=64)
+def _make_run(params, dt, integrator, stabilization, key):
+    """Return ``run(q1, q2, dq1, dq2, tau1, f2, n_steps) -> (q1, q2, dq1, dq2)`` on floats.
+
+    One generated function (``codegen``): the scheme with the model's kernel inlined at every
+    stage and the projection after each step, the model's constants and ``dt`` as literals, so
+    a step costs no Python call but ``cos`` and ``sin``. Cached by ``key``, the repr of the
+    other arguments (which tells 0.0 from -0.0): ``step`` builds an integrator per call.
+    """
+    arm = RPArm(params)
+    generator = codegen.Generator(reserved=_RUN_NAMES)
+    scheme = functools.partial(_SCHEMES[integrator],
+                               acceleration=arm.acceleration_source(stabilization), dt=dt)
+    step = generator.block(scheme, 'q1', 'q2', 'dq1', 'dq2', 'tau1', 'f2')
+    n1, n2, n3, n4 = step.results
+    if stabilization.mode == 'projection':
+        project = generator.block(arm.projection_source(), n1, n3, n4)
+        p1, p2, p3, p4 = project.results
     else:
-        def step_fn(q1, q2, dq1, dq2, tau1, f2):
-            a1, a2, _ = kernel(q1, q2, dq1, dq2, tau1, f2)
-            return finish(q1 + dt * dq1, q2 + dt * dq2, dq1 + dt * a1, dq2 + dt * a2,
-                          tau1, f2)
-    return step_fn
+        project = codegen.Block((), step.results)
+        p1, p2, p3, p4 = step.results
+
+    def indent(block):
+        return '\n'.join(' ' * 12 + line for line in block.lines) or ' ' * 12 + 'pass'
+
+    source = _RUN_TEMPLATE.format(step=indent(step), project=indent(project),
+                                  n1=n1, n2=n2, n3=n3, n4=n4, p1=p1, p2=p2, p3=p3, p4=p4)
+    run = codegen.compile_source(source, {
+        'q1_limit': Q1_LIMIT, 'inf': _INF, 'domain_error': _domain_error,
+        'ConstraintDomainError': ConstraintDomainError})['run']
+    run.__doc__ = f'Generated by rp_integration._make_run:\n\n{source}'
+    return run
