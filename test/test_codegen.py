@@ -114,11 +114,14 @@ def test_the_zero_gravity_terms_are_not_computed_and_are_exactly_zero():
     assert 'moment' in RPArm(PARAMS[1]).acceleration_kernel().__doc__
 
 
-def test_one_cos_and_one_sin_per_stage_and_per_projection():
-    loop = RPIntegrator(RPArm(PARAMS[0]), 1e-3)._run.__doc__
-    # RK4: 4 stages, then the projection, whose cos(q1) serves q2 = k / cos q1 and A alike.
-    assert loop.count('cos(') == 5
-    assert loop.count('sin(') == 5
+def test_one_cos_and_one_sin_per_rk4_stage_the_projection_sharing_the_first_stages():
+    source = RPIntegrator(RPArm(PARAMS[0]), 1e-3)._run.__doc__
+    loop = source[source.index('for _ in range'):source.index('    except ')]
+    body = loop[:loop.index('\n        if not')]  # the steps after the first one
+    # 4 stages; the projection's cos(q1) and sin(q1) (it needs them for q2 = k / cos q1 and A)
+    # are those of the next step's first stage.
+    assert body.count('cos(') == 4
+    assert body.count('sin(') == 4
 
 
 # ---------------------------------------------------------------- the generator itself

@@ -40,6 +40,7 @@ import inspect
 import itertools
 import math
 import operator
+import sys
 import textwrap
 import types
 
@@ -163,7 +164,9 @@ def _simplify(op, left, right):
 
     ``x - 0.0``, ``x + -0.0``, ``-0.0 + x``, ``x * 1.0``, ``1.0 * x`` and ``x / 1.0`` are
     ``x`` bit for bit (signed zeros, infinities and NaN included). ``x + 0.0`` is not (-0.0 +
-    0.0 is 0.0), nor is ``x * 0.0``: those stay.
+    0.0 is 0.0), nor is ``x * 0.0``: those stay. ``x / c`` with ``c`` a power of two becomes
+    ``x * (1 / c)``: the reciprocal is exact, so both are the same correctly rounded quotient
+    (and Python 3.11 specializes float multiplication, not division).
     """
     if left[0] == 'k' and right[0] == 'k':
         folded = _fold(_APPLY[op], left[2], right[2])
@@ -174,7 +177,20 @@ def _simplify(op, left, right):
         return left
     if (op == '+' and _is_literal(left, '-0.0')) or (op == '*' and _is_literal(left, '1.0')):
         return right
+    if op == '/' and right[0] == 'k' and _exact_reciprocal(right[2]) is not None:
+        return ('*', left, _number(_exact_reciprocal(right[2]), 'reciprocal'))
     return (op, left, right)
+
+
+def _exact_reciprocal(value):
+    """Return ``1 / value`` if ``value`` is a float power of two with a normal reciprocal."""
+    if type(value) is not float or not math.isfinite(value) or value == 0.0:
+        return None
+    if math.frexp(abs(value))[0] != 0.5:
+        return None
+    reciprocal = 1.0 / value
+    return reciprocal if math.isfinite(reciprocal) and abs(reciprocal) >= sys.float_info.min \
+        else None
 
 
 def _fold(function, *values):
@@ -235,8 +251,8 @@ class Generator:
         for output in outputs:
             if not _is_expression(output):
                 raise SourceError(f'{function!r} returns {output!r}, not a number')
-        statements, outputs = _common_subexpressions(_live(self._statements, outputs),
-                                                     outputs, self._fresh)
+        statements, outputs = _signs(_live(self._statements, outputs), outputs)
+        statements, outputs = _common_subexpressions(statements, outputs, self._fresh)
         lines = tuple(f'{name} = {_text(value)}' for name, value in statements)
         texts = tuple(_text(output) for output in outputs)
         return Block(lines, texts if many else texts[0])
@@ -378,6 +394,69 @@ def _live(statements, outputs):
             kept.append((name, value))
             _names(value, needed)
     return kept[::-1]
+
+
+def _signs(statements, outputs):
+    """Push negations through ``*`` and ``/`` and absorb them into ``+`` and ``-``.
+
+    Every rewrite is an IEEE identity that holds bit for bit, signed zeros included: ``(-a) *
+    b`` and ``a / (-b)`` are ``-(a * b)`` and ``-(a / b)`` (the sign of a product is the
+    exclusive or of the signs, the rounding symmetric), ``a - (-b)`` is ``a + b`` and ``a +
+    (-b)`` is ``a - b`` (that is how IEEE defines subtraction), ``(-a) + b`` is ``b - a``
+    (addition commutes) and ``(-a) - (-b)`` is ``b - a``. A name whose value is negated
+    holds the value without the sign, and its readers take the sign over; the sign is written
+    out only where nothing absorbs it: an operand of ``**`` or of a ``math`` function, ``(-a) -
+    b`` and ``(-a) + (-b)`` (``-(a + b)`` differs from them in the sign of a zero sum), and the
+    outputs.
+    """
+    negated = {}
+
+    def split(expression):
+        """Return ``(sign, magnitude)``: ``expression == -magnitude`` when ``sign``."""
+        kind = expression[0]
+        if kind == 'n':
+            return negated.get(expression[1], False), expression
+        if kind == 'k':
+            if math.copysign(1.0, expression[2]) < 0.0:
+                return True, ('k', repr(-expression[2]), -expression[2])
+            return False, expression
+        if kind in ('neg', 'pos'):
+            sign, magnitude = split(expression[1])
+            return sign != (kind == 'neg'), magnitude
+        if kind == 'call':
+            return False, ('call', expression[1], tuple(whole(a) for a in expression[2]))
+        (left_sign, left), (right_sign, right) = split(expression[1]), split(expression[2])
+        if kind in ('*', '/'):
+            return left_sign != right_sign, (kind, left, right)
+        if kind == '**':
+            return False, (kind, whole(expression[1]), whole(expression[2]))
+        if kind == '-':
+            right_sign = not right_sign  # a - b is a + (-b)
+        if not left_sign:
+            return False, ('-' if right_sign else '+', left, right)
+        if not right_sign:
+            return False, ('-', right, left)
+        return False, ('-', ('neg', left), right)
+
+    def whole(expression):
+        sign, magnitude = split(expression)
+        return _negate(magnitude) if sign else magnitude
+
+    result = []
+    for name, value in statements:
+        sign, magnitude = split(value)
+        if _is_trivial(magnitude) and sign:
+            magnitude = _negate(magnitude)
+            sign = False
+        negated[name] = sign
+        result.append((name, magnitude))
+    return result, tuple(whole(output) for output in outputs)
+
+
+def _negate(expression):
+    if expression[0] == 'k':
+        return ('k', repr(-expression[2]), -expression[2])
+    return ('neg', expression)
 
 
 def _count(expression, counts):

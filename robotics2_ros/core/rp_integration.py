@@ -301,19 +301,42 @@ def _euler(q1, q2, dq1, dq2, tau1, f2, acceleration, dt):
 
 _SCHEMES = {'rk4': _rk4, 'semi_implicit_euler': _semi_implicit_euler, 'euler': _euler}
 
+
+def _keep(q1, q2, dq1, dq2):
+    return q1, q2, dq1, dq2
+
+
+def _projected(q1, q2, dq1, dq2, project):
+    return project(q1, dq1, dq2)
+
+
+def _drift_then_step(q1, q2, dq1, dq2, tau1, f2, drift, scheme):
+    """Return the state after drift control and the next step's new state, as one source."""
+    p1, p2, p3, p4 = drift(q1, q2, dq1, dq2)
+    n1, n2, n3, n4 = scheme(p1, p2, p3, p4, tau1, f2)
+    return p1, p2, p3, p4, n1, n2, n3, n4
+
+
 #: The generated loop: ``n_steps`` steps of the scheme, the domain check of each new state,
-#: then the drift control. A failed step raises with the state it produced (domain) or, for an
-#: arithmetic error, with the last valid one.
+#: then the drift control. The drift control of a step and the next step are generated as one
+#: block (software pipelining), so that the projection and the first stage share what they both
+#: evaluate at the projected state (``cos q1``, ``sin q1``, ``B``, ``A``, ``A B^-1``). A failed
+#: step raises with the state it produced (domain), or, for an arithmetic error, with the last
+#: valid state.
 _RUN_TEMPLATE = """\
 def run(q1, q2, dq1, dq2, tau1, f2, n_steps):
+    if n_steps < 1:
+        return q1, q2, dq1, dq2
     try:
-        for _ in range(n_steps):
-{step}
-            if not (-q1_limit <= {n1} <= q1_limit and 0.0 < {n2} < inf
-                    and -inf < {n3} < inf and -inf < {n4} < inf):
-                raise domain_error(({n1}, {n2}, {n3}, {n4}), (tau1, f2))
-{project}
-            q1, q2, dq1, dq2 = {p1}, {p2}, {p3}, {p4}
+{first}
+        n1, n2, n3, n4 = {first_results}
+        for _ in range(n_steps - 1):
+            {check}
+{fused}
+            n1, n2, n3, n4 = {fused_results}
+        {check}
+{last}
+        q1, q2, dq1, dq2 = {last_results}
     except ConstraintDomainError:
         raise
     except (ArithmeticError, ValueError) as exc:
@@ -321,7 +344,28 @@ def run(q1, q2, dq1, dq2, tau1, f2, n_steps):
     return q1, q2, dq1, dq2
 """
 
-_RUN_NAMES = ('q1', 'q2', 'dq1', 'dq2', 'tau1', 'f2', 'n_steps', 'exc', 'run')
+_CHECK = ('if not (-q1_limit <= n1 <= q1_limit and 0.0 < n2 < inf and -inf < n3 < inf '
+          'and -inf < n4 < inf): raise domain_error((n1, n2, n3, n4), (tau1, f2))')
+
+_RUN_NAMES = ('q1', 'q2', 'dq1', 'dq2', 'tau1', 'f2', 'n_steps', 'exc', 'run',
+              'n1', 'n2', 'n3', 'n4')
+
+
+def _lines(block, indent, after=None):
+    """Return the block's lines indented, with ``after = (names, line)`` inserted.
+
+    ``line`` goes in as soon as ``names`` are assigned (first if they are all arguments).
+    """
+    lines = list(block.lines)
+    if after is not None:
+        names, extra = after
+        defined = [i for i, line in enumerate(lines) if line.split(' = ', 1)[0] in names]
+        lines.insert(max(defined) + 1 if defined else 0, extra)
+    return '\n'.join(' ' * indent + line for line in lines) or ' ' * indent + 'pass'
+
+
+def _joined(results):
+    return ', '.join(results)
 
 
 @functools.lru_cache(maxsize=64)
@@ -337,20 +381,20 @@ def _make_run(params, dt, integrator, stabilization, key):
     generator = codegen.Generator(reserved=_RUN_NAMES)
     scheme = functools.partial(_SCHEMES[integrator],
                                acceleration=arm.acceleration_source(stabilization), dt=dt)
-    step = generator.block(scheme, 'q1', 'q2', 'dq1', 'dq2', 'tau1', 'f2')
-    n1, n2, n3, n4 = step.results
     if stabilization.mode == 'projection':
-        project = generator.block(arm.projection_source(), n1, n3, n4)
-        p1, p2, p3, p4 = project.results
+        drift = functools.partial(_projected, project=arm.projection_source())
     else:
-        project = codegen.Block((), step.results)
-        p1, p2, p3, p4 = step.results
-
-    def indent(block):
-        return '\n'.join(' ' * 12 + line for line in block.lines) or ' ' * 12 + 'pass'
-
-    source = _RUN_TEMPLATE.format(step=indent(step), project=indent(project),
-                                  n1=n1, n2=n2, n3=n3, n4=n4, p1=p1, p2=p2, p3=p3, p4=p4)
+        drift = _keep
+    first = generator.block(scheme, 'q1', 'q2', 'dq1', 'dq2', 'tau1', 'f2')
+    fused = generator.block(functools.partial(_drift_then_step, drift=drift, scheme=scheme),
+                            'n1', 'n2', 'n3', 'n4', 'tau1', 'f2')
+    last = generator.block(drift, 'n1', 'n2', 'n3', 'n4')
+    projected = fused.results[:4]
+    source = _RUN_TEMPLATE.format(
+        first=_lines(first, 8), first_results=_joined(first.results), check=_CHECK,
+        fused=_lines(fused, 12, (projected, f'q1, q2, dq1, dq2 = {_joined(projected)}')),
+        fused_results=_joined(fused.results[4:]), last=_lines(last, 8),
+        last_results=_joined(last.results))
     run = codegen.compile_source(source, {
         'q1_limit': Q1_LIMIT, 'inf': _INF, 'domain_error': _domain_error,
         'ConstraintDomainError': ConstraintDomainError})['run']
