@@ -22,7 +22,7 @@ from fig_rp import suite_integrator, suite_parameters
 from robotics2_ros.core.rp_integration import consistent_initial_state
 from ros_driver import make_executor
 
-RT_TARGET, HEADLESS_TARGET = 0.99, 50.0
+RT_TARGET, HEADLESS_TARGET = 0.99, 100.0
 
 
 class Listener:
