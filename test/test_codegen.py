@@ -108,10 +108,12 @@ def test_a_domain_error_comes_from_the_same_step_as_in_the_plain_loop():
 def test_the_zero_gravity_terms_are_not_computed_and_are_exactly_zero():
     arm = RPArm(PARAMS[0])
     source = arm.acceleration_kernel().__doc__
-    assert '0.0 *' not in source and 'moment' not in source
+    assert '0.0 *' not in source and '* 0.0' not in source
     assert same(arm.gravity_vector((0.3, 1.2)).tolist(), [0.0, 0.0])
-    # With gravity the terms are there.
-    assert 'moment' in RPArm(PARAMS[1]).acceleration_kernel().__doc__
+    # With gravity (0, -9.81) the terms are there, with their sign moved into the sums.
+    with_gravity = RPArm(PARAMS[1]).acceleration_kernel().__doc__
+    assert '9.81' in with_gravity
+    assert with_gravity.count('\n') > source.count('\n') or len(with_gravity) > len(source)
 
 
 def test_one_cos_and_one_sin_per_rk4_stage_the_projection_sharing_the_first_stages():

@@ -253,6 +253,7 @@ class Generator:
                 raise SourceError(f'{function!r} returns {output!r}, not a number')
         statements, outputs = _signs(_live(self._statements, outputs), outputs)
         statements, outputs = _common_subexpressions(statements, outputs, self._fresh)
+        statements = _inline_single_uses(statements, outputs)
         lines = tuple(f'{name} = {_text(value)}' for name, value in statements)
         texts = tuple(_text(output) for output in outputs)
         return Block(lines, texts if many else texts[0])
@@ -529,6 +530,24 @@ def _one_pass(statements, outputs, fresh):
         result = [(name, _substitute(value, single)) for name, value in result
                   if name not in single]
     return result, outputs
+
+
+def _inline_single_uses(statements, outputs):
+    """Put a name read once, not an output, back into the expression that reads it.
+
+    The same tree, so the same operations on the same operands; what changes is that CPython
+    stores and loads no local for it and can reuse the intermediate float in place.
+    """
+    uses = Counter()
+    for expression in [value for _, value in statements] + list(outputs):
+        _uses(expression, uses)
+    kept = {name for output in outputs for name in _names(output, set())}
+    single = {name: value for name, value in statements
+              if uses[name] == 1 and name not in kept}
+    if not single:
+        return statements
+    return [(name, _substitute(value, single)) for name, value in statements
+            if name not in single]
 
 
 def _uses(expression, uses):
