@@ -259,7 +259,10 @@ def test_a_one_dimensional_first_level_reaches_the_lp_optimum(stack):
     # The greedy stops saturating once the joints left move the task less than 1e-6 of the
     # whole (MIN_SATURATED_CONDITION): their share of the optimum is then left out.
     left = np.abs(jac[0])[np.abs(jac[0]) > 0.0]
-    assume(left.size == 0 or left.min() > 1e-6 * np.linalg.norm(jac))
+    # A zero row has no authority: SNS meets its projection onto range(J) (nothing), the LP
+    # only s = 0; the guarantee is up to the rank (module docstring), so rank 1 here.
+    # (numerically: sigma = |J| above the rank tolerance, by a margin).
+    assume(np.linalg.norm(jac) > 1e-6 and left.min() > 1e-6 * np.linalg.norm(jac))
     sol = SNS.solve(jacs, vels, lower, upper)
     optimum = max_scale_by_lp(jac, vel, held_rows(jacs, sol.qdot, 0), lower, upper)
     assert sol.least_squares[0] == (optimum is None)
