@@ -1,6 +1,9 @@
 """``arm_simulator``: a velocity-controlled planar arm plant that closes the 3R loop.
 
 It integrates q <- q + qdot dt at ``rate_hz`` with the last valid ``joint_velocity_commands``
+over the time that really passed since its last step (a tick that comes late on a loaded
+machine does not slow the arm down: a real arm keeps moving while its driver is late), each
+command applied until its ``command_timeout``
 (in ``joint_names`` order and in the configured ``joint_convention``, the same convention it
 reports positions in), and publishes ``joint_states`` with positions and velocities.  A command
 older than ``command_timeout`` counts as zero; a malformed or non-finite one is dropped with a
@@ -62,6 +65,7 @@ class ArmSimulator(Node):
         self.qdot = np.zeros(self.n)
         self.command = np.zeros(self.n)
         self.command_time = -math.inf
+        self.last_step = None
         self.log = ThrottledLog(self.get_logger())
         self.pub = create_publisher(self, JointState, 'joint_states')
         self.pub_description = publish_robot_description(
@@ -82,9 +86,15 @@ class ArmSimulator(Node):
             self.log.warn(f'joint_velocity_commands dropped: {err}')
 
     def _on_step(self):
-        fresh = time.monotonic() - self.command_time <= self.params['command_timeout']
+        now = time.monotonic()
+        timeout = self.params['command_timeout']
+        last = now - self.dt if self.last_step is None else self.last_step
+        self.last_step = now
+        # The command moves the arm from the last step until now, or until it expired.
+        moving = max(0.0, min(now, self.command_time + timeout) - last)
+        self.q = self.q + self.command * moving
+        fresh = now - self.command_time <= timeout
         self.qdot = self.command if fresh else np.zeros(self.n)
-        self.q = self.q + self.qdot * self.dt
         msg = JointState()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.name = self.names
