@@ -184,3 +184,12 @@ def test_a_publisher_of_the_wrong_type_on_an_input_topic_is_named_in_the_log(pro
     text = log.read_text()
     assert ('ee_velocity_desired has a publisher of geometry_msgs/msg/Twist' in text
             and 'takes geometry_msgs/msg/TwistStamped' in text), text
+
+
+def test_the_stall_clock_tells_a_stall_from_a_late_tick():
+    from robotics2_ros.ros.control_timing import StallClock
+    clock = StallClock(period=0.05, now=0.0)
+    assert clock.stall(0.06, T) == 0.0  # 10 ms late: jitter, not a stall
+    assert clock.stall(0.07, T) == 0.0  # checked from a callback between ticks
+    assert clock.stall(0.52, T) == pytest.approx(0.40)  # 0.45 s since the check, 0.05 due
+    assert clock.stall(0.57, T) == 0.0  # re-armed: the same stall is not counted twice

@@ -385,17 +385,10 @@ class RPHybridController(Node):
         self.pub_effort.publish(float64_array((0.0, 0.0)))
 
     def _discount_stall(self, now):
-        """Age nothing received before a stall of this process by the stall's length.
-
-        The watchdog runs every period while this process runs; its clock overdue by more
-        than half a command_timeout means the process did not run (descheduled, stopped, a
-        slow callback): inputs received before did not age meanwhile, and missing
-        joint_states count from the end of the stall.
-        """
-        late = self.stall_clock.late(now)
-        if late > 0.5 * self.params['command_timeout']:
-            self.freshness.discount(late)
-            self.last_joint_states += late
+        """Age nothing received before a stall of this process (``StallClock.stall``)."""
+        stall = self.stall_clock.stall(now, self.params['command_timeout'])
+        self.freshness.discount(stall)
+        self.last_joint_states += stall
 
     def _publish_diagnostics(self):
         missing = self.watchdog_active or self.last_joint_states == -math.inf

@@ -72,6 +72,17 @@ class StallClock:
         self.period = period
         self._ran = now
 
+    def stall(self, now: float, timeout: float) -> float:
+        """Seconds [s] this process did not run before ``now``; 0 unless a stall is plain.
+
+        The checking timer runs every period while this process runs; overdue by more than
+        half of ``timeout`` (the inputs' command_timeout) means the process did not run
+        (descheduled, stopped, a slow callback): what it received before did not age
+        meanwhile, and missing inputs count from the end of the stall.
+        """
+        late = self.late(now)
+        return late if late > 0.5 * timeout else 0.0
+
     def late(self, now: float) -> float:
         """Seconds the run at ``now`` came after its due time (0 when on time)."""
         late = now - self._ran - self.period

@@ -169,5 +169,7 @@ class InputFreshness:
         answered.  Stamps are left alone: they are judged against the stamp of the state
         answered, which a stall of this process does not move.
         """
+        if not seconds:
+            return
         for slot in self.inputs:
             slot.received += seconds
