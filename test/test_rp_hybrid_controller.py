@@ -228,13 +228,17 @@ def test_force_feedback_corrects_a_wrong_model_through_ros(probe, suite, executo
     probe.wait_for_messages('hybrid_control_state', 1, timeout=20)
     publish_for(pubs, 0.1, -5.0, 1.5)
     probe.clear()
-    publish_for(pubs, 0.1, -5.0, 1.5)
-    stalls = stalled_times(probe)
-    assert len(stalls) < 20, f'{len(stalls)} stalled ticks: the machine is too loaded to judge'
-    with probe.lock:
-        constraint = list(zip(probe.receipt_times['constraint_state'],
-                              probe.messages['constraint_state']))
-    lams = [m.data[2] for t, m in constraint if not near(t, stalls)]
+    # Stalled ticks and their neighbours are left out: on a loaded machine that can leave few
+    # samples of 1.5 s, so the run goes on (up to 9 s) until 100 are clean.
+    for _ in range(6):
+        publish_for(pubs, 0.1, -5.0, 1.5)
+        stalls = stalled_times(probe)
+        with probe.lock:
+            constraint = list(zip(probe.receipt_times['constraint_state'],
+                                  probe.messages['constraint_state']))
+        lams = [m.data[2] for t, m in constraint if not near(t, stalls)]
+        if len(lams) > 100:
+            break
     states = probe.received('hybrid_control_state')
     labels = states[-1].layout.dim[0].label.split(',')
     corrections = [m.data[labels.index('force_integral')] for m in states]
