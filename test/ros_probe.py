@@ -88,21 +88,34 @@ class Probe:
         assert ok, f'no subscriber on {publisher.topic_name} after {timeout} s'
         time.sleep(settle)
 
-    def set_parameters(self, node_name, values: dict, timeout=10.0):
+    def _request(self, send, what, timeout):
+        """Send a parameter request until it is answered (3 tries of ``timeout`` / 3 s).
+
+        Fast DDS can drop a service's reply when the client's reply reader is not matched yet
+        ('failed to send response (timeout): client will not receive response', seen on a
+        loaded machine although wait_for_services had returned): the request is sent again.
+        Parameter requests are idempotent.
+        """
+        for _ in range(3):
+            future = send()
+            if self.wait_for(future.done, timeout / 3.0) and future.result() is not None:
+                return future.result()
+        raise AssertionError(f'{what} got no answer in 3 tries')
+
+    def set_parameters(self, node_name, values: dict, timeout=15.0):
         """Set parameters of a remote node; return the list of SetParametersResult."""
         client = AsyncParameterClient(self.node, node_name)
         assert client.wait_for_services(timeout), f'no parameter services for {node_name}'
-        future = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
-        result = self.wait_for(lambda: future.done() and future.result(), timeout)
-        assert result is not None, f'set_parameters on {node_name} timed out'
-        return result.results
+        params = [Parameter(k, value=v) for k, v in values.items()]
+        return self._request(lambda: client.set_parameters(params),
+                             f'set_parameters on {node_name}', timeout).results
 
-    def get_parameters(self, node_name, names, timeout=10.0):
+    def get_parameters(self, node_name, names, timeout=15.0):
         """Get parameter values of a remote node as a dict of Python values."""
         client = AsyncParameterClient(self.node, node_name)
         assert client.wait_for_services(timeout), f'no parameter services for {node_name}'
-        future = client.get_parameters(list(names))
-        result = self.wait_for(lambda: future.done() and future.result(), timeout)
+        result = self._request(lambda: client.get_parameters(list(names)),
+                               f'get_parameters on {node_name}', timeout)
         return {n: parameter_value_to_python(v) for n, v in zip(names, result.values)}
 
     def call(self, srv_type, name, request, timeout=10.0):
