@@ -12,10 +12,10 @@ import numpy as np
 
 from common import (at_least, Figure, interleaved_timings, Measure, paired_spread, Ratio,
                     ratio_of_medians)
-from robotics2_ros.core.closed_form_ik import ClosedFormTaskPrioritySolver
-from robotics2_ros.core.planar_arm import PlanarArm
-from robotics2_ros.core.tasks import ee_and_height_tasks, TaskStack
-from robotics2_ros.core.velocity_ik import make_solver
+from robotics2_ros.core.solvers.closed_form_ik import ClosedFormTaskPrioritySolver
+from robotics2_ros.core.arms.planar import PlanarArm
+from robotics2_ros.core.tasks.planar import ee_and_height_tasks, TaskStack
+from robotics2_ros.core.solvers.velocity_ik import make_solver
 
 TARGET = 10.0
 

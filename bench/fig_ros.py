@@ -24,7 +24,7 @@ from std_msgs.msg import Float64MultiArray
 
 from common import (at_least, at_most, bench_script, Figure, Measure, paired_spread,
                     percentile, project_process, Ratio)
-from robotics2_ros.core.velocity_ik import scale_to_limit, TaskPrioritySolver
+from robotics2_ros.core.solvers.velocity_ik import scale_to_limit, TaskPrioritySolver
 from robotics2_ros.ros.conversions import float64_array
 from ros_driver import configuration_cycle, controller_answers, Driver, DRIVER_PAUSE
 

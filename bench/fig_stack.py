@@ -20,9 +20,9 @@ row that says **missed**.
   fit (exponent) per k, in the figure's legend and the printed table.
 * Figure 10, SNS: ``solver_factory('sns')`` against ``solver_factory('recursive')`` on the
   exercise's stack with the box |qdot_i| <= 0.5 rad/s, the task velocities scaled so that the
-  plain solution needs more than the box in about half the problems.  Target: SNS within 3x of the
-  plain solve (issue 13).  ``robotics2_ros.core.sns`` is imported only there; where it does not
-  exist the figure says it was not measured.
+  plain solution needs more than the box in about half the problems.  Target: SNS within 3x of
+  the plain solve (issue 13).  ``robotics2_ros.core.solvers.sns`` is imported only there; where
+  it does not exist the figure says it was not measured.
 
 It prints the figures as Markdown (the format of ``results.md``), writes the same text to
 ``DIR/fig_stack.md`` and the cost-growth plot to ``DIR/fig_stack.png`` (default DIR:
@@ -42,7 +42,7 @@ import numpy as np
 
 from common import (at_least, at_most, Figure, guarded, interleaved_timings, machine_info,
                     Measure, paired_spread, ratio_of_medians, Ratio, render, REPO)
-from robotics2_ros.core.planar_arm import PlanarArm
+from robotics2_ros.core.arms.planar import PlanarArm
 
 RECURSIVE_TARGET = 2.0      # baseline / recursive, at least
 SNS_TARGET = 3.0            # SNS / recursive, at most
@@ -62,18 +62,18 @@ def eq4_pinv(j1, j2, v, ydot):
 
 
 def _recursive():
-    from robotics2_ros.core.velocity_ik import RecursiveTaskPrioritySolver
+    from robotics2_ros.core.solvers.velocity_ik import RecursiveTaskPrioritySolver
     return RecursiveTaskPrioritySolver()
 
 
 def _closed_form():
-    from robotics2_ros.core.closed_form_ik import ClosedFormTaskPrioritySolver
+    from robotics2_ros.core.solvers.closed_form_ik import ClosedFormTaskPrioritySolver
     return ClosedFormTaskPrioritySolver()
 
 
 def _sns():
     # Imported here: the module may not exist yet in the tree being measured.
-    from robotics2_ros.core.sns import SaturationInNullSpaceSolver
+    from robotics2_ros.core.solvers.sns import SaturationInNullSpaceSolver
     return SaturationInNullSpaceSolver()
 
 
@@ -364,7 +364,7 @@ def sns_figure(quick=False, candidate='sns'):
         sns = solver_factory(candidate)
     except ImportError as err:
         fig.error = (f'{candidate!r} not measured: {err} (the SNS row needs '
-                     'robotics2_ros.core.sns.SaturationInNullSpaceSolver in this tree)')
+                     'robotics2_ros.core.solvers.sns.SaturationInNullSpaceSolver in this tree)')
         fig.seconds = time.monotonic() - start
         return fig
     problems, plain_solutions = sns_problems(128)

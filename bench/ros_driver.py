@@ -71,7 +71,7 @@ def configuration_cycle(count: int = 10000) -> np.ndarray:
     The loop is the same arm motion whatever the convention: absolute link angles around
     (0.2, 0.9, -0.6), given in the controller's configured convention (relative by default).
     """
-    from robotics2_ros.core.planar_arm import absolute_to_relative, RELATIVE
+    from robotics2_ros.core.arms.planar import absolute_to_relative, RELATIVE
     theta = 2.0 * math.pi * np.arange(count) / count
     q0 = np.array([0.2, 0.9, -0.6])
     cycle = q0 + 0.3 * np.stack([np.sin(theta), np.sin(theta + 2.0), np.sin(theta + 4.0)], 1)
@@ -87,8 +87,8 @@ def controller_answers(cycle: np.ndarray, method: str = 'task_priority', extra_t
     (name, type, link) of lower levels added below them, with no desired velocity (zero).
     """
     from robotics2_ros.core.control_law import ControlSettings, TaskPriorityControlLaw
-    from robotics2_ros.core.planar_arm import PlanarArm
-    from robotics2_ros.core.tasks import ee_and_height_tasks, make_task, TaskStack
+    from robotics2_ros.core.arms.planar import PlanarArm
+    from robotics2_ros.core.tasks.planar import ee_and_height_tasks, make_task, TaskStack
     arm = PlanarArm((1.0, 1.0, 1.0))
     tasks = list(ee_and_height_tasks(arm, 2)) + [make_task(arm, *t) for t in extra_tasks]
     law = TaskPriorityControlLaw(TaskStack(arm, tasks, controller_convention()),

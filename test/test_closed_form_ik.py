@@ -19,11 +19,13 @@ from hypothesis.extra.numpy import arrays
 import numpy as np
 import pytest
 
-from robotics2_ros.core.closed_form_ik import (
+from robotics2_ros.core.solvers.closed_form_ik import (
     ClosedFormTaskPrioritySolver, DEFAULT_CONDITION_LIMIT, NEAR_SINGULAR_FACTOR)
-from robotics2_ros.core.planar_arm import PlanarArm
-from robotics2_ros.core.tasks import LinkTipHeight, LinkTipPosition, ee_and_height_tasks, TaskStack
-from robotics2_ros.core.velocity_ik import DEFAULT_RANK_TOLERANCE, make_solver, TaskPrioritySolver
+from robotics2_ros.core.arms.planar import PlanarArm
+from robotics2_ros.core.tasks.planar import (
+    ee_and_height_tasks, LinkTipHeight, LinkTipPosition, TaskStack)
+from robotics2_ros.core.solvers.velocity_ik import (
+    DEFAULT_RANK_TOLERANCE, make_solver, TaskPrioritySolver)
 
 PI = math.pi
 ARM = PlanarArm()
@@ -318,7 +320,7 @@ def test_options_are_checked_and_the_name_is_the_methods():
 
 
 def test_it_is_core_code_that_never_imports_ros():
-    code = ('import sys; import robotics2_ros.core.closed_form_ik; '
+    code = ('import sys; import robotics2_ros.core.solvers.closed_form_ik; '
             'sys.exit(sorted(m for m in sys.modules if m.split(".")[0] in '
             '("rclpy", "std_msgs", "sensor_msgs")) or 0)')
     result = subprocess.run([sys.executable, '-c', code], cwd=Path(__file__).resolve().parents[1],

@@ -14,8 +14,8 @@ import pytest
 from arm3r_oracles import eq4, jacobians
 from robotics2_ros.core.control_law import (
     ControlSettings, HELD, OK, SATURATED, TaskPriorityControlLaw)
-from robotics2_ros.core.planar_arm import PlanarArm
-from robotics2_ros.core.tasks import ee_and_height_tasks, TaskStack
+from robotics2_ros.core.arms.planar import PlanarArm
+from robotics2_ros.core.tasks.planar import ee_and_height_tasks, TaskStack
 
 angles = arrays(np.float64, 3, elements=st.floats(-math.pi, math.pi))
 small = arrays(np.float64, 3, elements=st.floats(-0.5, 0.5))

@@ -14,8 +14,8 @@ import pytest
 from robotics2_ros.core.control_law import (
     ControlSettings, HELD, OK, SATURATED, TaskPriorityControlLaw)
 from robotics2_ros.core.joint_limits import JointLimits
-from robotics2_ros.core.planar_arm import PlanarArm
-from robotics2_ros.core.tasks import ee_and_height_tasks, make_task, TaskStack
+from robotics2_ros.core.arms.planar import PlanarArm
+from robotics2_ros.core.tasks.planar import ee_and_height_tasks, make_task, TaskStack
 
 ARM = PlanarArm()
 STACK = TaskStack(ARM, ee_and_height_tasks(ARM), 'relative')

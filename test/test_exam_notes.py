@@ -21,12 +21,13 @@ import pytest
 
 from finite_differences import central_difference
 
-from robotics2_ros.core import rp_dynamics, velocity_ik
-from robotics2_ros.core.planar_arm import PlanarArm
+from robotics2_ros.core import rp_dynamics
+from robotics2_ros.core.solvers import velocity_ik
+from robotics2_ros.core.arms.planar import PlanarArm
 from robotics2_ros.core.rp_dynamics import RPArm, RPArmParams
 from robotics2_ros.core.singularity import analyze, det_extended_jacobian_3r
-from robotics2_ros.core.tasks import ee_and_height_tasks, TaskStack
-from robotics2_ros.core.velocity_ik import make_solver, robust_solver
+from robotics2_ros.core.tasks.planar import ee_and_height_tasks, TaskStack
+from robotics2_ros.core.solvers.velocity_ik import make_solver, robust_solver
 
 REPO = Path(__file__).resolve().parents[1]
 DOCS = REPO / 'docs'

@@ -11,11 +11,12 @@ import pytest
 
 from finite_differences import central_difference
 
-from robotics2_ros.core.planar_arm import (
+from robotics2_ros.core.arms.planar import (
     absolute_to_relative, check_convention, PlanarArm, relative_to_absolute,
     relative_to_absolute_map)
 from robotics2_ros.core.singularity import det_extended_jacobian_3r
-from robotics2_ros.core.tasks import LinkTipHeight, LinkTipPosition, ee_and_height_tasks, TaskStack
+from robotics2_ros.core.tasks.planar import (
+    ee_and_height_tasks, LinkTipHeight, LinkTipPosition, TaskStack)
 
 angles = arrays(np.float64, 3, elements=st.floats(-math.pi, math.pi))
 lengths = st.lists(st.floats(0.2, 2.0), min_size=2, max_size=6)

@@ -15,20 +15,24 @@ def _layout_block():
 
 
 def test_the_readme_layout_lists_every_module_of_every_layer_and_only_those():
+    # Indentation nests folders (core/ then arms/ under it), so a subpackage is checked too.
     block = _layout_block()
     listed = set()
-    layer = None
+    folders = []  # (indent, name) of the folders open above the current line
     for line in block.splitlines():
         head = line.split()[0] if line.split() else ''
-        folder = re.fullmatch(r'(core|ros|nodes|tools)/', head)
-        if folder:
-            layer = folder.group(1)
+        indent = len(line) - len(line.lstrip())
+        while folders and folders[-1][0] >= indent:
+            folders.pop()
+        if head.endswith('/'):
+            folders.append((indent, head[:-1]))
             continue
         module = re.fullmatch(r'([a-z_0-9]+)\.py', head)
-        if module and layer:
-            listed.add(f'{layer}/{module.group(1)}.py')
-    actual = {f'{p.parent.name}/{p.name}' for layer in LAYERS
-              for p in (REPO / 'robotics2_ros' / layer).glob('*.py') if p.name != '__init__.py'}
+        if module and len(folders) >= 2 and folders[1][1] in LAYERS:
+            listed.add('/'.join([f for _, f in folders[1:]] + [head]))
+    package = REPO / 'robotics2_ros'
+    actual = {str(p.relative_to(package)) for layer in LAYERS
+              for p in (package / layer).rglob('*.py') if p.name != '__init__.py'}
     assert listed - actual == set(), 'README lists modules that do not exist'
     assert actual - listed == set(), 'README does not list these modules'
 

@@ -21,7 +21,7 @@ import pinocchio as pin
 import pytest
 
 from executables import executable_path, REPO
-from robotics2_ros.core.planar_arm import PlanarArm, relative_to_absolute
+from robotics2_ros.core.arms.planar import PlanarArm, relative_to_absolute
 from robotics2_ros.core.rp_dynamics import RPArm, RPArmParams
 from robotics2_ros.ros.urdf_generator import planar_arm_urdf, rp_arm_urdf
 

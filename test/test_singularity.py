@@ -10,11 +10,11 @@ import pytest
 
 from scipy.linalg import null_space
 
-from robotics2_ros.core.planar_arm import PlanarArm
+from robotics2_ros.core.arms.planar import PlanarArm
 from robotics2_ros.core.singularity import (
     algorithmic_case_3r, analyze, CASE_FIRST_TWO_ALIGNED, CASE_NONE, CASE_THIRD_LINK_VERTICAL,
     det_extended_jacobian_3r, exercise_case_applies, secondary_task_has_authority, Tolerances)
-from robotics2_ros.core.tasks import ee_and_height_tasks
+from robotics2_ros.core.tasks.planar import ee_and_height_tasks
 
 ARM = PlanarArm()
 EE_TASK, HEIGHT_TASK = ee_and_height_tasks(ARM)

@@ -33,8 +33,8 @@ from numpy.testing import assert_allclose
 import pytest
 from scipy.optimize import linprog, lsq_linear
 
-from robotics2_ros.core.planar_arm import PlanarArm, relative_to_absolute_map
-from robotics2_ros.core.sns import SaturationInNullSpaceSolver
+from robotics2_ros.core.arms.planar import PlanarArm, relative_to_absolute_map
+from robotics2_ros.core.solvers.sns import SaturationInNullSpaceSolver
 
 SNS = SaturationInNullSpaceSolver()
 KINDS = ('position', 'position_x', 'position_y', 'orientation')

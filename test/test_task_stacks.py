@@ -13,11 +13,11 @@ import pytest
 
 from finite_differences import central_difference
 from stack_oracles import direct_recursive
-from robotics2_ros.core.planar_arm import PlanarArm, relative_to_absolute
+from robotics2_ros.core.arms.planar import PlanarArm, relative_to_absolute
 from robotics2_ros.core.singularity import analyze, analyze_levels, levels_with_authority
-from robotics2_ros.core.tasks import (
+from robotics2_ros.core.tasks.planar import (
     ee_and_height_tasks, is_exercise_stack, make_task, TASK_TYPES, TaskStack)
-from robotics2_ros.core.velocity_ik import RecursiveTaskPrioritySolver, robust_solver
+from robotics2_ros.core.solvers.velocity_ik import RecursiveTaskPrioritySolver, robust_solver
 
 DIMS = {'position': 2, 'position_x': 1, 'position_y': 1, 'orientation': 1}
 

@@ -9,10 +9,11 @@ import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 
-from robotics2_ros.core.planar_arm import PlanarArm, relative_to_absolute_map
+from robotics2_ros.core.arms.planar import PlanarArm, relative_to_absolute_map
 from robotics2_ros.core.singularity import analyze
-from robotics2_ros.core.tasks import LinkTipHeight, LinkTipPosition, ee_and_height_tasks, TaskStack
-from robotics2_ros.core.velocity_ik import (
+from robotics2_ros.core.tasks.planar import (
+    ee_and_height_tasks, LinkTipHeight, LinkTipPosition, TaskStack)
+from robotics2_ros.core.solvers.velocity_ik import (
     DampingSchedule, make_solver, pseudoinverse, RecursiveTaskPrioritySolver, robust_solver,
     scale_lowest_priority_first, scale_to_limit, SOLVER_NAMES)
 

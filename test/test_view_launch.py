@@ -18,7 +18,7 @@ import pytest
 import yaml
 
 from executables import REPO
-from robotics2_ros.core.planar_arm import PlanarArm, relative_to_absolute
+from robotics2_ros.core.arms.planar import PlanarArm, relative_to_absolute
 from robotics2_ros.core.rp_dynamics import RPArm, RPArmParams
 
 

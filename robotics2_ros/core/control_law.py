@@ -41,12 +41,12 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from robotics2_ros.core.closed_form_ik import ClosedFormTaskPrioritySolver
+from robotics2_ros.core.solvers.closed_form_ik import ClosedFormTaskPrioritySolver
 from robotics2_ros.core.joint_limits import JointLimits
 from robotics2_ros.core.limits import JointLimitSet
-from robotics2_ros.core.sns import SaturationInNullSpaceSolver
-from robotics2_ros.core.tasks import TaskStack
-from robotics2_ros.core.velocity_ik import (
+from robotics2_ros.core.solvers.sns import SaturationInNullSpaceSolver
+from robotics2_ros.core.tasks.planar import TaskStack
+from robotics2_ros.core.solvers.velocity_ik import (
     make_solver, RecursiveTaskPrioritySolver, robust_solver, scale_lowest_priority_first,
     scale_to_limit, VelocitySolution)
 

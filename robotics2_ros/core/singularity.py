@@ -39,7 +39,7 @@ from typing import Callable, Union
 
 import numpy as np
 
-from robotics2_ros.core.velocity_ik import pseudoinverse
+from robotics2_ros.core.solvers.velocity_ik import pseudoinverse
 
 #: Default absolute tolerance on each margin for the boolean flags [m/rad].
 DEFAULT_TOLERANCE = 1e-6

@@ -37,7 +37,7 @@ from visualization_msgs.msg import MarkerArray
 from robotics2_ros.core.singularity import (
     analyze, analyze_levels, exercise_case_applies, FLAG_LABELS, level_flag_labels,
     level_margin_labels, levels_with_authority, MARGIN_LABELS)
-from robotics2_ros.core.tasks import is_exercise_stack, LinkTipPosition
+from robotics2_ros.core.tasks.planar import is_exercise_stack, LinkTipPosition
 from robotics2_ros.ros.arm_parameters import check_arm_geometry
 from robotics2_ros.ros.conversions import (
     diagnostic_status, float64_array, InputError, JointStateReader, read_finite, uint8_array)

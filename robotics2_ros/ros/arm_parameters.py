@@ -5,7 +5,7 @@ task stack on top of it is ``robotics2_ros.ros.stack_parameters``.  One table, s
 can serve every node with the same values.
 """
 
-from robotics2_ros.core.planar_arm import CONVENTIONS
+from robotics2_ros.core.arms.planar import CONVENTIONS
 from robotics2_ros.ros.parameters import ParameterSpec
 
 

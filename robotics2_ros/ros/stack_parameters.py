@@ -25,8 +25,8 @@ import re
 from typing import Optional, Sequence
 
 from robotics2_ros.core.joint_limits import JointLimits
-from robotics2_ros.core.planar_arm import PlanarArm
-from robotics2_ros.core.tasks import make_task, TASK_TYPES, TaskStack
+from robotics2_ros.core.arms.planar import PlanarArm
+from robotics2_ros.core.tasks.planar import make_task, TASK_TYPES, TaskStack
 from robotics2_ros.ros.arm_parameters import arm_geometry_specs
 from robotics2_ros.ros.parameters import ParameterSpec, start_up_value
 

@@ -35,7 +35,7 @@ the floats the nodes use.
 from typing import Optional, Sequence
 from xml.sax.saxutils import quoteattr
 
-from robotics2_ros.core.planar_arm import PlanarArm
+from robotics2_ros.core.arms.planar import PlanarArm
 from robotics2_ros.core.rp_dynamics import Q1_LIMIT, RPArmParams
 
 #: Radius [m] of the drawn links (visual only).

@@ -18,7 +18,7 @@ from geometry_msgs.msg import TwistStamped
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
-from robotics2_ros.core.planar_arm import PlanarArm, relative_to_absolute
+from robotics2_ros.core.arms.planar import PlanarArm, relative_to_absolute
 
 NS_LIMITS = '/limits'
 LIMITED_JOINT = 'joint2'

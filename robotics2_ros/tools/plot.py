@@ -45,7 +45,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 import numpy as np
 
-from robotics2_ros.core.planar_arm import CONVENTIONS
+from robotics2_ros.core.arms.planar import CONVENTIONS
 from robotics2_ros.tools.bag_io import read_bag
 from robotics2_ros.tools.suite import ArmGeometry, run_geometry
 

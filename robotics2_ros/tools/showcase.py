@@ -6,10 +6,10 @@ import sys
 
 import numpy as np
 
-from robotics2_ros.core.planar_arm import PlanarArm
+from robotics2_ros.core.arms.planar import PlanarArm
 from robotics2_ros.core.singularity import analyze
-from robotics2_ros.core.tasks import ee_and_height_tasks, TaskStack
-from robotics2_ros.core.velocity_ik import make_solver
+from robotics2_ros.core.tasks.planar import ee_and_height_tasks, TaskStack
+from robotics2_ros.core.solvers.velocity_ik import make_solver
 
 CONFIGURATIONS = (
     ('regular', (0.2, 0.9, -0.6)),

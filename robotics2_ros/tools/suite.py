@@ -22,8 +22,8 @@ from typing import List, Optional, Tuple
 
 import yaml
 
-from robotics2_ros.core.planar_arm import absolute_to_relative, CONVENTIONS, PlanarArm, RELATIVE
-from robotics2_ros.core.tasks import ee_and_height_tasks, TaskStack
+from robotics2_ros.core.arms.planar import absolute_to_relative, CONVENTIONS, PlanarArm, RELATIVE
+from robotics2_ros.core.tasks.planar import ee_and_height_tasks, TaskStack
 from robotics2_ros.ros.arm_parameters import arm_geometry_specs
 
 NS_3R = '/arm3r'

@@ -52,7 +52,7 @@ import math
 
 import numpy as np
 
-from robotics2_ros.core.velocity_ik import (
+from robotics2_ros.core.solvers.velocity_ik import (
     DEFAULT_RANK_TOLERANCE, TaskPrioritySolver, VelocitySolution, VelocitySolver)
 
 #: The fast path needs both singular values above this multiple of the rank tolerance.

@@ -11,7 +11,7 @@ from typing import Sequence
 
 import numpy as np
 
-from robotics2_ros.core.planar_arm import (
+from robotics2_ros.core.arms.planar import (
     ABSOLUTE, check_convention, PlanarArm, relative_to_absolute, relative_to_absolute_map)
 
 

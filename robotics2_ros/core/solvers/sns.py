@@ -73,7 +73,7 @@ import math
 
 import numpy as np
 
-from robotics2_ros.core.velocity_ik import (
+from robotics2_ros.core.solvers.velocity_ik import (
     _as_problem, _identity, _min_singular, DEFAULT_RANK_TOLERANCE, GRAM_CONDITION_FLOOR,
     VelocitySolution, VelocitySolver)
 
