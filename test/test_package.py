@@ -155,8 +155,9 @@ def test_no_module_under_core_imports_ros_or_another_layer():
         assert imported_top_level(path) & ROS_PACKAGES == set(), path
 
 
-#: What the core may import besides the standard library: numpy, and itself.
-CORE_THIRD_PARTY = {'numpy', 'robotics2_ros'}
+#: What the core may import besides the standard library: numpy, Pinocchio (the engine of
+#: the URDF arm model, core/arms/serial.py), and itself.
+CORE_THIRD_PARTY = {'numpy', 'pinocchio', 'robotics2_ros'}
 #: Standard-library modules of file and text formats: a core module importing one reads or
 #: writes a format (a scenario file, URDF), which belongs to ros/ or tools/, not to the math.
 FORMAT_MODULES = {'yaml', 'json', 'xml', 'csv', 'pathlib', 'io', 'html', 'tomllib'}
