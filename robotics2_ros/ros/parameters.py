@@ -312,6 +312,11 @@ def start_up_value(node, spec: ParameterSpec):
     return value
 
 
+def given_names(node) -> set:
+    """Return the parameter names given at start-up (params files, ``-p``): a default is not given."""
+    return set(_overrides(node))
+
+
 def _overrides(node) -> dict:
     # rclpy keeps the --ros-args -p and params-file values in _parameter_overrides and has no
     # public accessor for them; reading them first lets an integer become the double declared.

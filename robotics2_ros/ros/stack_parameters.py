@@ -24,11 +24,16 @@ import math
 import re
 from typing import Optional, Sequence
 
-from robotics2_ros.core.joint_limits import JointLimits
 from robotics2_ros.core.arms.planar import PlanarArm
+from robotics2_ros.core.joint_limits import JointLimits
 from robotics2_ros.core.tasks.planar import make_task, TASK_TYPES, TaskStack
+from robotics2_ros.core.tasks.spatial import (
+    make_spatial_task, SPATIAL_TASK_TYPES, SpatialTaskStack)
+from robotics2_ros.ros.arm_model import arm_model_spec, PLANAR, URDF, urdf_specs
 from robotics2_ros.ros.arm_parameters import arm_geometry_specs
-from robotics2_ros.ros.parameters import ParameterSpec, start_up_value
+from robotics2_ros.ros.parameters import (
+    ConfigurationError, given_names, ParameterSpec, start_up_value)
+from robotics2_ros.ros.urdf_model import load_chain, UrdfError
 
 DEFAULT_TASKS = ['ee', 'height']
 #: The exercise's stack, so that every topic of the two-task suite keeps its name.
@@ -41,7 +46,8 @@ _DEFAULTS = {
 }
 _NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 MAX_LINKS = 20
-TASK_FIELDS = ('type', 'link', 'desired_topic', 'reference_topic')
+TASK_FIELDS = ('type', 'link', 'desired_topic', 'reference_topic', 'reference_positions',
+               'gain')
 LIMIT_FIELDS = ('has_position_limits', 'min_position', 'max_position', 'has_velocity_limits',
                 'max_velocity', 'has_acceleration_limits', 'max_acceleration')
 
@@ -63,16 +69,21 @@ def tasks_spec() -> ParameterSpec:
                          'its topics', read_only=True, item_type=str, check_fn=_check_task_names)
 
 
-def task_specs(names: Sequence[str], num_links: int, topics: Sequence[str]) -> list:
+def task_specs(names: Sequence[str], num_links: int, topics: Sequence[str],
+               arm_model: str = PLANAR) -> list:
     """Return the per-task specs for tasks ``names`` on an arm of ``num_links`` links.
 
     Args:
         names: the task names (the ``tasks`` parameter).
-        num_links: n, for the default link of a position task (the end effector).
+        num_links: n, for the default link of a planar position task (the end effector).
         topics: the kinds of topic this node uses: ``desired`` (controller), ``reference``
             (kinematics node), or both.
+        arm_model: ``planar`` (links by number) or ``urdf`` (links by name, spatial types,
+            and a posture's reference_positions and gain).
 
     """
+    if arm_model == URDF:
+        return _urdf_task_specs(names, topics)
     specs = []
     for name in names:
         default = _DEFAULTS.get(name, {})
@@ -97,6 +108,41 @@ def task_specs(names: Sequence[str], num_links: int, topics: Sequence[str]) -> l
                 f'reference of task {name} for task_errors: geometry_msgs/PointStamped [m] '
                 'for position, std_msgs/Float64 [m or rad] otherwise', read_only=True,
                 check_fn=_check_topic))
+    return specs
+
+
+def _urdf_task_specs(names: Sequence[str], topics: Sequence[str]) -> list:
+    specs = []
+    for name in names:
+        specs += [
+            ParameterSpec(
+                f'{name}.type', '',
+                f'what task {name} controls on its link: pose (6), position (3), orientation '
+                '(3), position_x, position_y, position_z (1), or posture (every joint towards '
+                'reference_positions); required', choices=SPATIAL_TASK_TYPES, read_only=True),
+            ParameterSpec(f'{name}.link', '',
+                          f'link of task {name}, on the chain; empty: tip_link', read_only=True),
+            ParameterSpec(f'{name}.reference_positions', [0.0],
+                          f'posture: the joint positions task {name} goes towards, joint_names '
+                          'order; [0.0]: the middle of each joint range (0 where unlimited)',
+                          unit='rad or m', read_only=True),
+            ParameterSpec(f'{name}.gain', 1.0,
+                          f'posture: task {name} velocity = gain (reference - q)', unit='1/s',
+                          low=0.0, high=1000.0, read_only=True),
+        ]
+        if 'desired' in topics:
+            specs.append(ParameterSpec(
+                f'{name}.desired_topic', f'{name}_desired',
+                f'desired velocity of task {name}: geometry_msgs/TwistStamped (linear [m/s], '
+                'angular [rad/s]; frame_id empty or base_link: base axes, another link of the '
+                'chain: its axes) for pose, position, orientation; std_msgs/Float64 [m/s] for '
+                'position_x/y/z; unused by posture', read_only=True, check_fn=_check_topic))
+        if 'reference' in topics:
+            specs.append(ParameterSpec(
+                f'{name}.reference_topic', f'{name}_reference',
+                f'reference of task {name} for task_errors: geometry_msgs/PoseStamped (same '
+                'frame rule) for pose, position, orientation; std_msgs/Float64 [m] for '
+                'position_x/y/z; unused by posture', read_only=True, check_fn=_check_topic))
     return specs
 
 
@@ -169,21 +215,58 @@ def stack_parameter_specs(node, base_specs: Sequence[ParameterSpec], topics: Seq
 
     Raises:
         ConfigurationError: ``tasks``, ``link_lengths`` or ``joint_names`` is refused (a wrong
-            type, an empty list), naming it.
+            type, an empty list), naming it; with ``arm_model: urdf``, a ``robot_description``
+            parameter that does not load.
 
     """
     by_name = {s.name: s for s in arm_geometry_specs()}
     names = start_up_value(node, tasks_spec())
     links = start_up_value(node, by_name['link_lengths'])
     joints = start_up_value(node, by_name['joint_names'])
-    return stack_specs(names, len(links), joints, topics, with_limits) + list(base_specs)
+    model = start_up_value(node, arm_model_spec())
+    if model == URDF:
+        joints = urdf_joint_scope(node)
+    return stack_specs(names, len(links), joints, topics, with_limits, model) + list(base_specs)
+
+
+def urdf_joint_scope(node) -> list:
+    """Return the joints whose ``joint_limits.<joint>.*`` a URDF-arm node declares at start-up.
+
+    The chain's, when the ``robot_description`` parameter gives it; else (the description will
+    come on the topic) ``joint_names`` if given, and every joint named by a start-up
+    ``joint_limits.<joint>.*`` (checked against the chain when it arrives).
+    """
+    given = given_names(node)
+    specs = {s.name: s for s in urdf_specs()}
+    description = start_up_value(node, specs['robot_description'])
+    if description:
+        try:
+            return list(load_chain(description, start_up_value(node, specs['base_link']),
+                                   start_up_value(node, specs['tip_link'])).joint_names)
+        except UrdfError as err:
+            raise ConfigurationError(f'robot_description parameter refused: {err}') from None
+    joints = []
+    if 'joint_names' in given:
+        joints = list(start_up_value(node, arm_geometry_specs()[0]))
+    return joints + [j for j in limit_scope(given) if j not in joints]
+
+
+def limit_scope(names) -> list:
+    """Return the joints that the ``joint_limits.<joint>.<field>`` among ``names`` name."""
+    joints = []
+    for name in names:
+        parts = name.split('.')
+        if len(parts) == 3 and parts[0] == 'joint_limits' and parts[1] not in joints:
+            joints.append(parts[1])
+    return joints
 
 
 def stack_specs(tasks: Sequence[str], num_links: int, joints: Sequence[str],
-                topics: Sequence[str], with_limits: bool) -> list:
+                topics: Sequence[str], with_limits: bool, arm_model: str = PLANAR) -> list:
     """Return the geometry, stack and (``with_limits``) joint-limit specs for these values."""
-    specs = arm_geometry_specs() + [tasks_spec(), strict_joint_names_spec()]
-    specs += task_specs([t for t in tasks if _NAME.match(t)], num_links, topics)
+    specs = arm_geometry_specs() + [arm_model_spec()] + urdf_specs() + [
+        tasks_spec(), strict_joint_names_spec()]
+    specs += task_specs([t for t in tasks if _NAME.match(t)], num_links, topics, arm_model)
     if with_limits:
         specs += joint_limit_specs(joints)
     return specs
@@ -201,9 +284,10 @@ def check_stack(values: dict, topic_kinds: Sequence[str], fixed_topics: Sequence
     """Cross-check a stack's values: links in range, no topic given twice. Error or None."""
     n = len(values['link_lengths'])
     seen = {t: 'this node' for t in fixed_topics}
+    planar = values.get('arm_model', PLANAR) == PLANAR
     for name in values['tasks']:
         link = values[f'{name}.link']
-        if not 1 <= link <= n:
+        if planar and not 1 <= link <= n:
             return f'{name}.link = {link} must be between 1 and {n} (the arm has {n} links)'
         for kind in topic_kinds:
             key = f'{name}.{kind}_topic'
@@ -252,6 +336,21 @@ def build_stack(values: dict) -> TaskStack:
     tasks = [make_task(arm, name, values[f'{name}.type'], values[f'{name}.link'])
              for name in values['tasks']]
     return TaskStack(arm, tasks, values['joint_convention'])
+
+
+def build_spatial_stack(values: dict, chain) -> SpatialTaskStack:
+    """Return the task stack of a URDF arm's ``UrdfChain`` (ValueError naming a bad task)."""
+    tasks = []
+    for name in values['tasks']:
+        kind = values[f'{name}.type']
+        reference = values[f'{name}.reference_positions']
+        if kind == 'posture' and list(reference) == [0.0]:
+            reference = [0.5 * (lim.min_position + lim.max_position)
+                         if lim.has_position_limits else 0.0 for lim in chain.limits]
+        tasks.append(make_spatial_task(chain.arm, name, kind,
+                                       values[f'{name}.link'] or chain.tip_link, reference,
+                                       values[f'{name}.gain']))
+    return SpatialTaskStack(chain.arm, tasks)
 
 
 def task_topics(values: dict) -> list:

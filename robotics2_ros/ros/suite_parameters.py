@@ -19,7 +19,8 @@ from robotics2_ros.ros.arm_parameters import arm_geometry_specs
 from robotics2_ros.ros.parameter_sources import (
     base_name, Section, stray_sections, wildcard_only_names)
 from robotics2_ros.ros.rp_parameters import rp_model_specs
-from robotics2_ros.ros.stack_parameters import DEFAULT_TASKS, scope_hint, stack_specs
+from robotics2_ros.ros.arm_model import arm_model_spec, PLANAR, URDF, urdf_specs
+from robotics2_ros.ros.stack_parameters import DEFAULT_TASKS, limit_scope, scope_hint, stack_specs
 from robotics2_ros.ros.visualization import marker_specs
 
 
@@ -31,7 +32,8 @@ class SuiteNode:
         executable: ``ros2 run robotics2_ros <executable>``.
         own: the names of its own table (those no ros/ table gives it).
         shared: which shared tables it declares: ``arm`` (joint_names, joint_convention,
-            link_lengths), ``rp_model``, ``markers``.
+            link_lengths), ``urdf`` (arm_model, robot_description, base_link, tip_link; the
+            stack nodes get it with their stack), ``rp_model``, ``markers``.
         stack_topics: for a stack node, the task topics it declares (``desired``,
             ``reference``); None for the others.
         joint_limits: it declares ``joint_limits.<joint>.*``.
@@ -81,11 +83,12 @@ _SHARED = {
     'arm': lambda: arm_geometry_specs(),
     'rp_model': lambda: rp_model_specs(),
     'markers': lambda: marker_specs(),
+    'urdf': lambda: [arm_model_spec()] + urdf_specs(),
 }
 
 
 def node_parameter_names(node_name: str, tasks: Sequence[str] = tuple(DEFAULT_TASKS),
-                         joints: Sequence[str] = ('<joint>',)) -> list:
+                         joints: Sequence[str] = ('<joint>',), arm_model: str = PLANAR) -> list:
     """Return the names node ``node_name`` declares for a stack ``tasks`` on ``joints``.
 
     The same names as the node's own table (common parameters such as
@@ -95,17 +98,18 @@ def node_parameter_names(node_name: str, tasks: Sequence[str] = tuple(DEFAULT_TA
     names = []
     if entry.stack_topics is not None:
         names += [s.name for s in stack_specs(list(tasks), 1, list(joints), entry.stack_topics,
-                                              entry.joint_limits)]
+                                              entry.joint_limits, arm_model)]
     for table in entry.shared:
         names += [s.name for s in _SHARED[table]()]
     return names + list(entry.own)
 
 
-def suite_declarations(tasks: Sequence[str], joints: Sequence[str]) -> Dict[str, list]:
+def suite_declarations(tasks: Sequence[str], joints: Sequence[str],
+                       arm_model: str = PLANAR) -> Dict[str, list]:
     """Return {parameter name: the suite's node names that declare it} for this stack."""
     declared = {}
     for node_name in SUITE_NODES:
-        for name in node_parameter_names(node_name, tasks, joints):
+        for name in node_parameter_names(node_name, tasks, joints, arm_model):
             declared.setdefault(name, [])
             if node_name not in declared[name]:
                 declared[name].append(node_name)
@@ -131,7 +135,15 @@ def unknown_parameter_problems(node_name: str, node_fqn: str, known: set, overri
     """
     tasks = _strings(overrides.get('tasks'), DEFAULT_TASKS)
     joints = _strings(overrides.get('joint_names'), arm_geometry_specs()[0].default)
-    suite = suite_declarations(tasks, joints)
+    arm_model = overrides.get('arm_model', PLANAR)
+    if arm_model == URDF:
+        # The chain may arrive later, on the topic: the joints the limits name are taken as
+        # its joints, and checked against it then.
+        joints = list(dict.fromkeys(_strings(overrides.get('joint_names'), [])
+                                    + limit_scope(overrides)))
+    else:
+        arm_model = PLANAR
+    suite = suite_declarations(tasks, joints, arm_model)
     wildcard = wildcard_only_names(sections, node_fqn)
     refused = []
     for name in sorted(set(overrides) - set(known)):

@@ -83,7 +83,7 @@ class LinkTask:
         return full[_ROWS[self.type]]
 
     def error(self, position, rotation, ref_position, ref_rotation) -> np.ndarray:
-        """Reference minus actual, base axes: position difference, rotation vector of R_ref R^T."""
+        """Return reference minus actual, base axes: position difference, rotation vector of R_ref R^T."""
         full = np.concatenate((np.asarray(ref_position, float) - position,
                                rotation_vector(np.asarray(ref_rotation, float) @ rotation.T)))
         return full[_ROWS[self.type]]
@@ -125,7 +125,7 @@ class PostureTask:
         return tuple(self.joint_names)
 
     def velocity(self, q: np.ndarray) -> np.ndarray:
-        """The posture's own task velocity [rad/s or m/s]: gain (reference - q)."""
+        """Return the posture's own task velocity [rad/s or m/s]: gain (reference - q)."""
         return self.gain * (np.asarray(self.reference) - q)
 
 
@@ -166,7 +166,7 @@ class SpatialTaskStack:
         self._identity = np.eye(arm.num_joints)
 
     def kinematics(self, q: np.ndarray, checked: bool = False, jacobians: bool = True):
-        """The arm's ``LinkKinematics`` of every task link at q."""
+        """Return the arm's ``LinkKinematics`` of every task link at q."""
         return self.arm.kinematics(q, self.links, checked, jacobians)
 
     def jacobians(self, q: np.ndarray, checked: bool = False) -> list:
