@@ -313,7 +313,7 @@ def start_up_value(node, spec: ParameterSpec):
 
 
 def given_names(node) -> set:
-    """Return the parameter names given at start-up (params files, ``-p``): a default is not given."""
+    """Return the names given at start-up (params files, ``-p``); a default is not given."""
     return set(_overrides(node))
 
 

@@ -83,7 +83,7 @@ class LinkTask:
         return full[_ROWS[self.type]]
 
     def error(self, position, rotation, ref_position, ref_rotation) -> np.ndarray:
-        """Return reference minus actual, base axes: position difference, rotation vector of R_ref R^T."""
+        """Return reference minus actual (base axes): position difference, rotvec of R_ref R^T."""
         full = np.concatenate((np.asarray(ref_position, float) - position,
                                rotation_vector(np.asarray(ref_rotation, float) @ rotation.T)))
         return full[_ROWS[self.type]]
