@@ -45,17 +45,18 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from robotics2_ros.core.control_law import (
     ControlSettings, HELD, METHODS, SATURATIONS, TaskPriorityControlLaw)
+from robotics2_ros.ros.arm_model import DescriptionSource, merged_limits, URDF
 from robotics2_ros.ros.arm_parameters import check_arm_geometry
 from robotics2_ros.ros.control_timing import ControlStep, StallClock
 from robotics2_ros.ros.conversions import (
     diagnostic_status, float64_array, InputError, JointStateReader, read_finite, stamp_ns)
 from robotics2_ros.ros.input_freshness import InputFreshness, STALE_INPUT_POLICIES
-from robotics2_ros.ros.parameters import declare_parameters, ParameterSpec
+from robotics2_ros.ros.parameters import declare_parameters, given_names, ParameterSpec
 from robotics2_ros.ros.runtime import (
     create_publisher, create_side_subscription, EXECUTOR_PARAMETER, main_for, ThrottledLog)
 from robotics2_ros.ros.stack_parameters import (
-    build_stack, check_joint_limits, check_stack, documented_specs, joint_limits,
-    stack_parameter_specs, task_topics)
+    build_spatial_stack, build_stack, check_joint_limits, check_stack, documented_specs,
+    joint_limits, limit_scope, stack_parameter_specs, task_topics)
 from robotics2_ros.ros.task_errors import TaskErrorReader
 from robotics2_ros.ros.topic_types import wrong_type_publishers
 
@@ -64,7 +65,9 @@ QOS_DEPTH = 10
 #: smallest velocity change an acceleration limit allows at the rates the suite runs at).
 FIRST_STEP = 1e-3
 #: Topics this node subscribes or publishes: no task's desired_topic may take one of them.
-OWN_TOPICS = ('joint_states', 'task_errors', 'joint_velocity_commands', 'command_residuals')
+OWN_TOPICS = ('joint_states', 'task_errors', 'joint_velocity_commands', 'command_residuals',
+              'robot_description')
+COMMAND_INTERFACES = ('velocity', 'position')
 
 OWN_PARAMETERS = [
     ParameterSpec('method', 'task_priority',
@@ -111,6 +114,11 @@ OWN_PARAMETERS = [
                   low=0.0, low_open=True, high=1000.0),
     ParameterSpec('diagnostics_rate_hz', 1.0, 'rate of /diagnostics updates', unit='Hz',
                   low=0.0, low_open=True, high=100.0),
+    ParameterSpec('command_interface', 'velocity',
+                  'what joint_velocity_commands carries: velocity (qdot, for '
+                  'forward_velocity_controller) or position (q + qdot dt, dt the joint_states '
+                  'period, for forward_position_controller; held at the last q when '
+                  'joint_states stop)', choices=COMMAND_INTERFACES, read_only=True),
     EXECUTOR_PARAMETER,
 ]
 #: The table for the default stack and a joint ``<joint>`` (README); the node builds its own.
@@ -118,27 +126,36 @@ PARAMETERS = documented_specs(OWN_PARAMETERS, ('desired',), with_limits=True)
 
 
 def _cross_check(values):
-    reason = (check_arm_geometry(values) or check_stack(values, ('desired',), OWN_TOPICS)
-              or check_joint_limits(values))
-    if reason:
-        return reason
+    urdf = values['arm_model'] == URDF
+    reason = ((None if urdf else check_arm_geometry(values))
+              or check_stack(values, ('desired',), OWN_TOPICS) or check_joint_limits(values))
+    if reason or urdf:
+        return reason  # a URDF stack is checked when its model arrives (_use_model)
     try:
         stack = build_stack(values)
     except ValueError as err:
         return str(err)
+    return _check_law(values, stack, joint_limits(values))
+
+
+def _check_law(values, stack, limits):
     gains = values['feedback_gains']
     if len(gains) not in (1, len(stack.labels)):
         return (f'feedback_gains has {len(gains)} entries: give one, or one per component '
                 f'({", ".join(stack.labels)})')
     try:
-        TaskPriorityControlLaw(stack, control_settings(values, stack))
+        TaskPriorityControlLaw(stack, control_settings(values, stack, limits))
     except ValueError as err:
         return str(err)
     return None
 
 
-def control_settings(params: dict, stack) -> ControlSettings:
-    """Return the control law's settings from the node's parameters, for ``stack``."""
+def control_settings(params: dict, stack, limits=None) -> ControlSettings:
+    """Return the control law's settings from the node's parameters, for ``stack``.
+
+    ``limits``: one ``JointLimits`` per joint (a URDF arm's, merged with the parameters);
+    None: from the ``joint_limits.<joint>.*`` parameters alone.
+    """
     gains = list(params['feedback_gains'])
     if len(gains) == 1:
         gains = gains * len(stack.labels)
@@ -147,7 +164,7 @@ def control_settings(params: dict, stack) -> ControlSettings:
                            saturation=params['saturation'],
                            feedback_gains=tuple(gains),
                            robust_threshold=params['robust_threshold'],
-                           joint_limits=joint_limits(params),
+                           joint_limits=joint_limits(params) if limits is None else limits,
                            command_lifetime=params['command_lifetime'],
                            recover_into_limits=params['recover_into_limits'])
 
@@ -161,33 +178,45 @@ class TaskPriorityController(Node):
         self.params = declare_parameters(self, specs, _cross_check,
                                          on_change=self._on_parameters_set)
         p = self.params
-        self.stack = stack = build_stack(p)
-        self.reader = JointStateReader(p['joint_names'], p['strict_joint_names'])
-        self.error_reader = TaskErrorReader(stack.labels, stack.dims)
-        self.levels = len(stack.tasks)
-        self.zero = [0.0] * stack.arm.num_joints
+        self.urdf = p['arm_model'] == URDF
+        self.given = given_names(self)
         self.log = ThrottledLog(self.get_logger())
-        self.law = TaskPriorityControlLaw(stack, control_settings(p, stack))
-        names = [t.name for t in stack.tasks]
-        self.residual_labels = tuple(f'{t}.residual' for t in names) + tuple(
-            f'{t}.scale' for t in names)
+        self.task_names = list(p['tasks'])
+        self.levels = len(self.task_names)
+        self.types = [p.get(f'{t}.type') for t in self.task_names]
         self.desired_topics = [t.desired for t in task_topics(p)]
-        # One rule for every input; task_errors is the last one.
-        self.freshness = InputFreshness(self.desired_topics + ['task_errors'],
-                                        p['command_timeout'], p['stale_input'])
+        # Input index of each level's desired velocity (None: a posture sets its own), and
+        # task_errors last.
+        topics = [t for t, kind in zip(self.desired_topics, self.types) if kind != 'posture']
+        self.level_input = []
+        for kind in self.types:
+            self.level_input.append(None if kind == 'posture' else
+                                    sum(i is not None for i in self.level_input))
+        self.freshness = InputFreshness(topics + ['task_errors'], p['command_timeout'],
+                                        p['stale_input'])
         self.step = ControlStep(longest=p['command_lifetime'])
         self.last_joint_states = -math.inf
         self.watchdog_active = False
         self.last_command = None
         self.last_sent = (-math.inf, None)  # (monotonic time [s], qdot) of the last command
+        self.last_q = None
         self.stale = ()
+        self.stack = self.law = self.chain = None
+        self.twist_frames = {}  # level -> frame_id of its last twist (URDF arms)
 
         self.pub_cmd = create_publisher(self, Float64MultiArray, 'joint_velocity_commands')
         self.pub_residuals = create_publisher(self, Float64MultiArray, 'command_residuals')
         self.pub_diag = create_publisher(self, DiagnosticArray, '/diagnostics')
+        if self.urdf:
+            self.source = DescriptionSource(self, p, self._use_model)
+        else:
+            stack = build_stack(p)
+            self._install(stack, p['joint_names'], control_settings(p, stack))
         self.inputs = []  # (subscription, expected type) of every side input
-        for level, (task, topic) in enumerate(zip(stack.tasks, self.desired_topics)):
-            if task.dim == 2:
+        for level, (kind, topic) in enumerate(zip(self.types, self.desired_topics)):
+            if kind == 'posture':
+                continue
+            if kind == 'position' or (self.urdf and kind in ('pose', 'orientation')):
                 sub = create_side_subscription(self, TwistStamped, topic,
                                                self._twist_callback(level, topic))
             else:
@@ -201,27 +230,66 @@ class TaskPriorityController(Node):
         self.stall_clock = StallClock(1.0 / p['watchdog_rate_hz'], time.monotonic())
         self.diag_timer = self.create_timer(1.0 / p['diagnostics_rate_hz'],
                                             self._publish_diagnostics)
-        limited = [j for j, lim in zip(p['joint_names'], self.law.settings.joint_limits)
-                   if lim.has_position_limits or lim.has_velocity_limits
-                   or lim.has_acceleration_limits]
-        self.get_logger().info(
-            f'controller ready: method {p["method"]}, joints {list(self.reader.joint_names)} '
-            f'({p["joint_convention"]}), tasks '
-            f'{", ".join(f"{n} on {t}" for n, t in zip(names, self.desired_topics))}, limit '
-            f'{p["joint_velocity_limit"]:g} rad/s, joint limits on '
-            f'{", ".join(limited) or "no joint"}, command timeout {p["command_timeout"]:g} s, '
-            f'stale input: {p["stale_input"]}, executor {p["executor"]}')
+        if self.law is not None:
+            self._log_ready()
         if p['recover_into_limits']:
             self.get_logger().warning(
                 'recover_into_limits is on: a joint past a position limit will be driven back '
                 'into its range even without a desired input')
 
+    def _install(self, stack, joint_names, settings):
+        """Run the law of ``stack`` on the joints ``joint_names`` (stack order)."""
+        self.reader = JointStateReader(joint_names, self.params['strict_joint_names'])
+        self.error_reader = TaskErrorReader(stack.labels, stack.dims)
+        self.zero = [0.0] * stack.arm.num_joints
+        self.law = TaskPriorityControlLaw(stack, settings)
+        self.stack = stack
+        self.residual_labels = tuple(f'{t}.residual' for t in self.task_names) + tuple(
+            f'{t}.scale' for t in self.task_names)
+
+    def _use_model(self, chain):
+        """Take a URDF arm's chain (``DescriptionSource``); ValueError refuses it."""
+        p = self.params
+        if 'joint_names' in self.given and tuple(p['joint_names']) != chain.joint_names:
+            raise ValueError(f'joint_names {p["joint_names"]} is not the chain '
+                             f'{list(chain.joint_names)} (base to tip)')
+        unknown = [j for j in limit_scope(self.given) if j not in chain.joint_names]
+        if unknown:
+            raise ValueError(f'joint_limits name joints off the chain: {unknown}')
+        stack = build_spatial_stack(p, chain)
+        limits = merged_limits(chain, p, self.given)
+        reason = _check_law(p, stack, limits)
+        if reason:
+            raise ValueError(reason)
+        first = self.law is None
+        self.chain = chain
+        self._install(stack, chain.joint_names, control_settings(p, stack, limits))
+        self.last_sent = (-math.inf, None)
+        if not first:
+            self._log_ready()
+
+    def _log_ready(self):
+        p = self.params
+        limited = [j for j, lim in zip(self.reader.joint_names, self.law.settings.joint_limits)
+                   if lim.has_position_limits or lim.has_velocity_limits
+                   or lim.has_acceleration_limits]
+        tasks = ', '.join(f'{n} ({k}) on {"its posture" if k == "posture" else t}'
+                          for n, k, t in zip(self.task_names, self.types, self.desired_topics))
+        self.get_logger().info(
+            f'controller ready: method {p["method"]}, joints {list(self.reader.joint_names)} '
+            f'({p["arm_model"]}{"" if self.urdf else ", " + p["joint_convention"]}), tasks '
+            f'{tasks}, limit {p["joint_velocity_limit"]:g} rad/s, joint limits on '
+            f'{", ".join(limited) or "no joint"}, command timeout {p["command_timeout"]:g} s, '
+            f'stale input: {p["stale_input"]}, {p["command_interface"]} commands, executor '
+            f'{p["executor"]}')
+
     def _on_parameters_set(self, names):
         law_params = {'method', 'robust_threshold', 'joint_velocity_limit', 'saturation',
                       'feedback_gains', 'command_lifetime', 'recover_into_limits'}
-        if names & law_params:
+        if names & law_params and self.law is not None:
+            limits = merged_limits(self.chain, self.params, self.given) if self.urdf else None
             self.law = TaskPriorityControlLaw(self.stack,
-                                              control_settings(self.params, self.stack))
+                                              control_settings(self.params, self.stack, limits))
             self.get_logger().info('control law updated: ' + ', '.join(
                 f'{n} = {self.params[n]}' for n in sorted(names & law_params)))
         if names & {'command_timeout', 'stale_input'}:
@@ -252,13 +320,57 @@ class TaskPriorityController(Node):
 
     def _twist_callback(self, level, topic):
         def on_twist(msg):
+            t = msg.twist
             try:
-                v = read_finite((msg.twist.linear.x, msg.twist.linear.y), topic)
+                if not self.urdf:
+                    self._receive(self.level_input[level],
+                                  read_finite((t.linear.x, t.linear.y), topic), msg.header)
+                    return
+                v = read_finite((t.linear.x, t.linear.y, t.linear.z, t.angular.x,
+                                 t.angular.y, t.angular.z), topic)
+                frame = self._twist_frame(msg.header.frame_id)
             except InputError as err:
                 self.log.warn(f'{topic} dropped: {err}', key=f'{topic} value')
                 return
-            self._receive(level, v, msg.header)
+            self.twist_frames[level] = frame
+            self._receive(self.level_input[level], v, msg.header)
         return on_twist
+
+    def _twist_frame(self, frame_id):
+        """Return the chain link a twist is in, '' for base axes (InputError for another)."""
+        chain = self.chain
+        if chain is None:
+            raise InputError('no robot_description yet')
+        if frame_id in ('', chain.base_link):
+            return ''
+        if frame_id in chain.links:
+            return frame_id
+        raise InputError(f'frame_id {frame_id!r} is neither empty, base_link {chain.base_link!r} '
+                         f'nor a link of the chain ({", ".join(chain.links[1:])})')
+
+    def _desired(self, values, q):
+        """Per level the desired task velocity in base axes (None: zero), at configuration q."""
+        desired = []
+        rotations = {}
+        frames = [self.twist_frames.get(k, '') for k in range(self.levels)]
+        wanted = [f for f in set(frames) if f]
+        if wanted and any(values[i] is not None for i in self.level_input if i is not None):
+            rotations = self.stack.arm.kinematics(q, wanted, True, jacobians=False).rotations
+        for level, (kind, index) in enumerate(zip(self.types, self.level_input)):
+            task = self.stack.tasks[level]
+            if index is None:
+                desired.append(task.velocity(q))
+                continue
+            v = values[index]
+            if v is None or not self.urdf or v.size == 1:
+                desired.append(v)
+                continue
+            if frames[level]:
+                rotation = rotations[frames[level]]
+                v = np.concatenate((rotation @ v[:3], rotation @ v[3:]))
+            desired.append(v[:3] if kind == 'position' else v[3:] if kind == 'orientation'
+                           else v)
+        return desired
 
     def _rate_callback(self, level, topic):
         def on_rate(msg):
@@ -267,20 +379,24 @@ class TaskPriorityController(Node):
             except InputError as err:
                 self.log.warn(f'{topic} dropped: {err}', key=f'{topic} value')
                 return
-            self._receive(level, v)
+            self._receive(self.level_input[level], v)
         return on_rate
 
     def _on_task_errors(self, msg):
+        if self.law is None:
+            return  # no model yet: nothing to read the labels against
         try:
             errors = self.error_reader.read(msg)
         except InputError as err:
             self.log.error(f'task_errors dropped: {err}')
             return
-        self._receive(self.levels, errors)
+        self._receive(len(self.freshness.inputs) - 1, errors)
 
     # Control ------------------------------------------------------------------------------
 
     def _on_joint_states(self, msg):
+        if self.law is None:
+            return  # a URDF arm without its description yet (logged once by the source)
         try:
             q, velocity = self.reader.read(msg)
         except InputError as err:
@@ -311,18 +427,31 @@ class TaskPriorityController(Node):
             if stale:
                 self.log.warn(f'stale input {verdict.describe()}: its task is held still '
                               '(stale_input: zero_task)', key='stale')
-            errors = verdict.values[self.levels] or [None] * self.levels
-            command = self.law.compute(q, verdict.values[:self.levels], errors, reference, step,
-                                       state_age)
+            errors = verdict.values[-1] or [None] * self.levels
+            desired = self._desired(verdict.values, q) if self.urdf else verdict.values[:-1]
+            command = self.law.compute(q, desired, errors, reference, step, state_age)
             if command.status == HELD:
                 self.log.error(f'commanding zero: {command.message}', key='held')
         self.last_command = command
         self.last_sent = (mono, command.qdot)
-        self.pub_cmd.publish(float64_array(command.qdot))
+        self.last_q = q
+        self._publish(command.qdot, step)
         # The residuals cost a large share of the callback (bench/README.md): on demand only.
         if self.pub_residuals.get_subscription_count():
             self.pub_residuals.publish(float64_array(
                 command.residuals() + tuple(command.level_scales), self.residual_labels))
+
+    def _publish(self, qdot, step):
+        """Publish a joint velocity command, or q + qdot dt (``command_interface: position``).
+
+        dt is the plant's period (the median joint_states interval, ``FIRST_STEP`` before it
+        is known): the position the joint reaches at qdot by the next command.
+        """
+        if self.params['command_interface'] == 'position':
+            period = self.step.value if self.step.value is not None else FIRST_STEP
+            self.pub_cmd.publish(float64_array(self.last_q + np.asarray(qdot) * period))
+        else:
+            self.pub_cmd.publish(float64_array(qdot))
 
     def _acceleration_reference(self, mono, velocity, step):
         """Return the velocity [rad/s] an acceleration limit counts from, and its step [s].
@@ -354,11 +483,18 @@ class TaskPriorityController(Node):
         now = time.monotonic()
         timeout = self.params['command_timeout']
         self._discount_stall(now)
-        if now - self.last_joint_states <= timeout:
+        if now - self.last_joint_states <= timeout or self.law is None:
             return
         if not self.watchdog_active and self.last_joint_states > -math.inf:
-            self.log.warn('joint_states stopped: commanding zero velocity')
+            self.log.warn('joint_states stopped: '
+                          + ('holding the last position' if self._by_position()
+                             else 'commanding zero velocity'))
         self.watchdog_active = True
+        if self._by_position():
+            # Zeros would be positions: hold where the arm was last seen, or send nothing.
+            if self.last_q is not None:
+                self.pub_cmd.publish(float64_array(self.last_q))
+            return
         # With acceleration limits, brake the last command at them rather than jump to zero.
         sent_at, last = self.last_sent
         qdot = self.zero
@@ -371,6 +507,9 @@ class TaskPriorityController(Node):
                 qdot = self.zero
         self.last_sent = (now, None if qdot is self.zero else qdot)
         self.pub_cmd.publish(float64_array(qdot))
+
+    def _by_position(self) -> bool:
+        return self.params['command_interface'] == 'position'
 
     def _discount_stall(self, now):
         """Age nothing received before a stall of this process (``StallClock.stall``)."""
@@ -391,9 +530,10 @@ class TaskPriorityController(Node):
                   'saturating': scale < 1.0, 'velocity_scale': float(scale),
                   'stale_inputs': ','.join(stale) or 'none'}
         if command is not None:
-            values.update(zip((f'{t.name}.scale' for t in self.stack.tasks),
-                              command.level_scales))
-        if 'joint_states' in stale:
+            values.update(zip((f'{t}.scale' for t in self.task_names), command.level_scales))
+        if self.law is None:
+            level, text = DiagnosticStatus.WARN, 'waiting for robot_description'
+        elif 'joint_states' in stale:
             level, text = DiagnosticStatus.WARN, 'no joint_states: commanding zero'
         elif self.stale and self.freshness.halts:
             level, text = DiagnosticStatus.WARN, f'holding: stale {", ".join(self.stale)}'
@@ -406,14 +546,26 @@ class TaskPriorityController(Node):
         else:
             level, text = DiagnosticStatus.OK, f'running {self.params["method"]}'
         array = DiagnosticArray(status=[diagnostic_status(
-            f'{self.get_fully_qualified_name()}: controller', 'planar_arm', level, text,
+            f'{self.get_fully_qualified_name()}: controller', self._hardware_id(), level, text,
             values)])
         array.header.stamp = self.get_clock().now().to_msg()
         self.pub_diag.publish(array)
 
+    def _hardware_id(self) -> str:
+        if self.chain is None:
+            return 'urdf_arm' if self.urdf else 'planar_arm'
+        return f'{self.chain.base_link}->{self.chain.tip_link}'
+
     def on_shutdown(self):
-        """Send one zero command and give it a moment to reach the subscribers."""
-        self.pub_cmd.publish(float64_array(self.zero))
+        """Send one stop command (zero velocity, or the last position) and let it arrive."""
+        if self.law is None:
+            return
+        if self._by_position():
+            if self.last_q is None:
+                return
+            self.pub_cmd.publish(float64_array(self.last_q))
+        else:
+            self.pub_cmd.publish(float64_array(self.zero))
         self.pub_cmd.wait_for_all_acked(timeout=Duration(seconds=0.5))
 
 

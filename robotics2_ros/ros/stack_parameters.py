@@ -300,7 +300,7 @@ def check_stack(values: dict, topic_kinds: Sequence[str], fixed_topics: Sequence
 
 def check_joint_limits(values: dict) -> Optional[str]:
     """Cross-check joint_limits.<joint>.*: min < max, positive speeds. Error or None."""
-    for joint in values['joint_names']:
+    for joint in limit_scope(values):  # the joints declared (a URDF arm's need no names)
         try:
             limits_for(values, joint)
         except ValueError as err:

@@ -203,12 +203,28 @@ def _default_tip(base: str, children: dict) -> str:
 
 
 def _chain_model(xml: str, joint_names: list):
+    """Pinocchio's model of the chain: every other joint locked at its neutral position."""
+    # Pinocchio cannot lock a joint named like a link (two frames match the name): such joints
+    # are renamed in the text it reads, and their names restored in the model.
+    root = ElementTree.fromstring(xml)
+    links = {link.get('name') for link in root.findall('link')}
+    renamed = {}
+    for element in root.iter():
+        for key in ('name', 'joint'):
+            name = element.get(key)
+            if element.tag in ('joint', 'mimic') and name in links:
+                renamed[f'{name}__joint'] = name
+                element.set(key, f'{name}__joint')
     try:
-        full = pin.buildModelFromXML(xml)
+        full = pin.buildModelFromXML(ElementTree.tostring(root, encoding='unicode')
+                                     if renamed else xml)
     except (ValueError, RuntimeError) as err:
         raise UrdfError(f'Pinocchio cannot build the description: {err}') from None
-    lock = [i for i in range(1, full.njoints) if full.names[i] not in joint_names]
+    lock = [i for i in range(1, full.njoints)
+            if renamed.get(full.names[i], full.names[i]) not in joint_names]
     model = pin.buildReducedModel(full, lock, pin.neutral(full)) if lock else full
+    for i in range(1, model.njoints):
+        model.names[i] = renamed.get(model.names[i], model.names[i])
     built = [model.names[i] for i in range(1, model.njoints)]
     if built != list(joint_names):
         raise UrdfError(f'Pinocchio ordered the chain {built}, expected {joint_names}')
