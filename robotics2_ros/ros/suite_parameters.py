@@ -58,7 +58,7 @@ SUITE_NODES: Dict[str, SuiteNode] = {
         'task_priority_controller',
         ('method', 'feedback_gains', 'joint_velocity_limit', 'saturation', 'command_lifetime',
          'recover_into_limits', 'command_timeout', 'stale_input', 'robust_threshold',
-         'watchdog_rate_hz', 'diagnostics_rate_hz', 'executor'),
+         'watchdog_rate_hz', 'diagnostics_rate_hz', 'command_interface', 'executor'),
         stack_topics=('desired',), joint_limits=True),
     'arm_simulator': SuiteNode(
         'arm_simulator', ('rate_hz', 'command_timeout', 'initial_positions', 'executor'),
