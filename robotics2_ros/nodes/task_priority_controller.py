@@ -12,6 +12,13 @@ The task stack comes from parameters (``robotics2_ros.ros.stack_parameters``: ``
 the exercise's, on ``ee_velocity_desired`` and ``second_link_height_rate_desired``.  Joint
 limits use ros2_control's ``joint_limits.<joint>.*`` names, in joint_states coordinates.
 
+With ``arm_model: urdf`` the arm is any serial chain of a URDF (``robot_description``
+parameter, else the transient-local topic; ``robotics2_ros.ros.arm_model``): nothing is
+answered until a valid description arrives; spatial tasks take TwistStamped in base axes or in
+a chain link's axes (rotated at the current state), a posture task sets its own velocity, the
+URDF's limits hold (ros2_control's joint_limits override them), and ``command_interface:
+position`` publishes q + qdot dt for a position-controlled arm (docs/urdf-arms.md).
+
 Safety rules (``robotics2_ros.ros.input_freshness``): every input (each task's desired
 velocity, and task_errors when a feedback gain is set) is judged by one rule: older than
 ``command_timeout`` by receipt, or by its header stamp against the joint_states answered, it
