@@ -214,3 +214,41 @@ def test_bad_commands_are_refused_and_the_plant_stays_up(probe, suite, tmp_path)
     # Still a working plant: a valid command moves it.
     command_for(probe, cmd, [0.0, 0.0, 0.0, 0.0, 0.0, 0.5], 0.3)
     assert probe.wait_for(lambda: probe.received('joint_states')[-1].position[5] > start[5])
+
+
+#: A 2-joint chain (base -> link2) with a gripper finger and a spinner off it: the tree
+#: branches at base, so tip_link is given.  The finger's range excludes 0.
+BRANCHED = """<robot name="branched">
+  <link name="base"/><link name="link1"/><link name="link2"/>
+  <link name="finger_link"/><link name="spinner_link"/>
+  <joint name="finger" type="prismatic"><parent link="base"/><child link="finger_link"/>
+    <axis xyz="0 1 0"/><limit lower="0.02" upper="0.04" velocity="1" effort="1"/></joint>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="link1"/>
+    <axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint>
+  <joint name="j2" type="prismatic"><parent link="link1"/><child link="link2"/>
+    <origin xyz="0.5 0 0"/><axis xyz="1 0 0"/>
+    <limit lower="0.1" upper="0.5" velocity="1" effort="1"/></joint>
+  <joint name="spinner" type="continuous"><parent link="link2"/><child link="spinner_link"/>
+    <axis xyz="0 0 1"/></joint>
+</robot>"""
+
+
+def test_joints_off_the_chain_are_published_at_rest_and_never_move(probe, suite, tmp_path):
+    joints = urdf_joints(BRANCHED)
+    names = [j[0] for j in joints]
+    rest = np.clip(0.0, [j[2] for j in joints], [j[3] for j in joints])
+    assert names == ['finger', 'j1', 'j2', 'spinner'] and rest.tolist() == [0.02, 0, 0.1, 0]
+    suite.start('arm_simulator', params_file=params_file(
+        tmp_path, arm_model='urdf', robot_description=BRANCHED, tip_link='link2',
+        command_timeout=TIMEOUT))
+    probe.subscribe('joint_states', JointState, depth=1000)
+    first = probe.wait_for_messages('joint_states')[0]
+    assert list(first.name) == names
+    np.testing.assert_array_equal(first.position, rest)
+    cmd = probe.publisher('joint_velocity_commands', Float64MultiArray)
+    probe.wait_for_subscribers(cmd)
+    command_for(probe, cmd, [0.5, 0.2], 0.6)  # chain order: j1, j2
+    last = probe.received('joint_states')[-1]
+    assert last.velocity.tolist() == [0.0, 0.5, 0.2, 0.0]
+    assert last.position[1] > 0.1 and last.position[2] > 0.12
+    assert (last.position[0], last.position[3]) == (0.02, 0.0)
