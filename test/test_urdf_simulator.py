@@ -252,3 +252,26 @@ def test_joints_off_the_chain_are_published_at_rest_and_never_move(probe, suite,
     assert last.velocity.tolist() == [0.0, 0.5, 0.2, 0.0]
     assert last.position[1] > 0.1 and last.position[2] > 0.12
     assert (last.position[0], last.position[3]) == (0.02, 0.0)
+
+
+def test_markers_draw_the_chain_through_the_links_origins(probe, suite, tmp_path):
+    from urdf_oracles import UrdfForwardKinematics
+    from visualization_msgs.msg import Marker, MarkerArray
+    start = [0.5, 1.0, 2.0, -0.5, 1.5, 2.0]
+    suite.start('arm_simulator', params_file=params_file(
+        tmp_path, arm_model='urdf', robot_description=KINOVA_XML, initial_positions=start))
+    probe.subscribe('markers', MarkerArray)
+    array = probe.wait_for_messages('markers')[0]
+    line = next(m for m in array.markers if m.type == Marker.LINE_STRIP)
+    assert line.header.frame_id == 'base'
+    # The chain's links, base to tip, followed from the tip up in the XML.
+    parent_of = {j.find('child').get('link'): (j.find('parent').get('link'))
+                 for j in ElementTree.fromstring(KINOVA_XML).findall('joint')}
+    links = ['j2s6s200_link_6']
+    while links[-1] != 'base':
+        links.append(parent_of[links[-1]])
+    links.reverse()
+    fk = UrdfForwardKinematics(KINOVA_XML)
+    expected = [fk.relative('base', link, dict(zip(NAMES, start)))[:3, 3] for link in links]
+    drawn = [[p.x, p.y, p.z] for p in line.points]
+    np.testing.assert_allclose(drawn, expected, atol=1e-9)

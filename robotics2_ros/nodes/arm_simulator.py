@@ -21,7 +21,8 @@ alone (the simulator stands for the hardware, which does not read ros2_control's
 joints off the chain stay at their rest position (0, moved into their range if it excludes 0).
 The arm starts at ``initial_positions`` when given (chain order), else at that rest position.
 A description from the parameter is republished on ``robot_description`` (transient local);
-one read from the topic is not.
+one read from the topic is not.  ``markers`` (URDF mode only, at most ``markers_rate_hz``) draw
+the chain: a line through the links' origins, in base_link, with the joint_states' stamp.
 """
 
 import math
@@ -33,6 +34,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
 from robotics2_ros.ros.arm_model import (
     arm_model_spec, DescriptionSource, URDF, urdf_specs)
@@ -43,7 +45,8 @@ from robotics2_ros.ros.runtime import (
     create_publisher, EXECUTOR_PARAMETER, main_for, ThrottledLog)
 from robotics2_ros.ros.urdf_generator import planar_arm_urdf
 from robotics2_ros.ros.urdf_model import parse_tree, UrdfChain
-from robotics2_ros.ros.visualization import publish_robot_description
+from robotics2_ros.ros.visualization import (
+    chain_markers, marker_specs, MarkerGate, publish_robot_description)
 
 QOS_DEPTH = 10
 #: Period of the limit diagnostics besides their changes [s] (URDF mode).
@@ -59,7 +62,7 @@ PARAMETERS = arm_geometry_specs() + [arm_model_spec()] + urdf_specs() + [
                   'start (and ~/reset) configuration in joint_convention; urdf: in chain '
                   'order, and when not given 0 moved into each joint range', unit='rad'),
     EXECUTOR_PARAMETER,
-]
+] + marker_specs()
 
 
 def rest_positions(xml: str) -> dict:
@@ -129,6 +132,8 @@ class ArmSimulator(Node):
             self.initial_given = 'initial_positions' in given_names(self)
             self.names, self.n = [], 0
             self.pub_diag = create_publisher(self, DiagnosticArray, '/diagnostics')
+            self.pub_markers = create_publisher(self, MarkerArray, 'markers')
+            self.marker_gate = MarkerGate(p['markers_rate_hz'])
             self.source = _Source(self, p, self._on_model)
             if p['robot_description']:
                 self.pub_description = publish_robot_description(self, p['robot_description'])
@@ -166,6 +171,8 @@ class ArmSimulator(Node):
         return None
 
     def _on_change(self, names):
+        if 'markers_rate_hz' in names and self.urdf:
+            self.marker_gate.set_rate(self.params['markers_rate_hz'])
         if 'initial_positions' in names:
             self.initial_given = True  # ~/reset goes there from now on
 
@@ -252,6 +259,8 @@ class ArmSimulator(Node):
             velocity = np.zeros(len(self.names))
             velocity[self.chain_index] = self.qdot
             msg.velocity = velocity.tolist()
+            if self.marker_gate.due():
+                self._publish_markers(msg.header.stamp)
         else:
             msg.position = self.q.tolist()
             msg.velocity = self.qdot.tolist()
@@ -270,6 +279,13 @@ class ArmSimulator(Node):
                 self.log.warn(f'{joint} held at its limit {held[joint]:g}')
             self.held = held
             self._publish_diagnostics()
+
+    def _publish_markers(self, stamp):
+        chain = self.arm.chain
+        origins = chain.arm.kinematics(self.q, chain.links, checked=True,
+                                       jacobians=False).positions
+        self.pub_markers.publish(chain_markers(
+            [origins[link] for link in chain.links], stamp, chain.base_link))
 
     def _publish_diagnostics(self):
         if self.arm is None:

@@ -62,7 +62,7 @@ SUITE_NODES: Dict[str, SuiteNode] = {
         stack_topics=('desired',), joint_limits=True),
     'arm_simulator': SuiteNode(
         'arm_simulator', ('rate_hz', 'command_timeout', 'initial_positions', 'executor'),
-        shared=('arm', 'urdf')),
+        shared=('arm', 'urdf', 'markers')),
     'rp_simulator': SuiteNode(
         'rp_simulator',
         ('dt', 'integrator', 'stabilization', 'baumgarte_alpha', 'baumgarte_beta', 'initial_q1',
