@@ -1,4 +1,19 @@
-"""``kinematics_node``: task values, task errors and singularity monitoring of a planar arm.
+"""``kinematics_node``: task values, task errors and singularity monitoring of an arm.
+
+``arm_model: planar`` (the default) is the planar arm described below.  ``arm_model: urdf``
+is any serial arm from its URDF (``robotics2_ros.ros.arm_model.DescriptionSource``: the
+``robot_description`` parameter, else the transient-local topic; the node answers nothing
+until it has a valid model, and a later invalid description leaves the old one in place).
+There joint_states are read by the chain's joint names, the tasks are the spatial ones
+(``robotics2_ros.core.tasks.spatial``), ``ee_position`` is the origin of tip_link (x, y, z),
+and every output is in base_link axes with frame_id base_link.  References:
+geometry_msgs/PoseStamped for pose, position and orientation, with header.frame_id empty or
+base_link (base axes) or another link of the chain (that link's frame, placed at the first
+joint_states after the reference arrives); any other frame is refused with a throttled warning
+naming it.  position_x/y/z take std_msgs/Float64 (base axes); a posture's reference is its
+``reference_positions``.  Errors: the position difference and the rotation vector of
+R_ref R^T, base axes.  Flags and margins per level as for any planar stack below; markers: a
+LINE_STRIP through the chain's link origins and the axes of every task link.
 
 The arm and its task stack come from parameters (``robotics2_ros.ros.stack_parameters``; the
 default is the exercise's: end-effector position, then the height of the tip of link 2).  For
@@ -28,7 +43,8 @@ once at start-up and raises no algorithmic flag for it.
 
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PointStamped
+from geometry_msgs.msg import PointStamped, PoseStamped
+import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, UInt8MultiArray
@@ -38,18 +54,24 @@ from robotics2_ros.core.singularity import (
     analyze, analyze_levels, exercise_case_applies, FLAG_LABELS, level_flag_labels,
     level_margin_labels, levels_with_authority, MARGIN_LABELS)
 from robotics2_ros.core.tasks.planar import is_exercise_stack, LinkTipPosition
+from robotics2_ros.ros.arm_model import DescriptionSource, URDF
 from robotics2_ros.ros.arm_parameters import check_arm_geometry
 from robotics2_ros.ros.conversions import (
     diagnostic_status, float64_array, InputError, JointStateReader, read_finite, uint8_array)
-from robotics2_ros.ros.parameters import declare_parameters, ParameterSpec
+from robotics2_ros.ros.link_frames import LinkFrames, pose_in_base, read_pose
+from robotics2_ros.ros.parameters import declare_parameters, given_names, ParameterSpec
 from robotics2_ros.ros.runtime import (
     create_publisher, create_side_subscription, EXECUTOR_PARAMETER, main_for, ThrottledLog)
 from robotics2_ros.ros.stack_parameters import (
-    build_stack, check_stack, documented_specs, stack_parameter_specs, task_topics)
+    build_spatial_stack, build_stack, check_stack, documented_specs, stack_parameter_specs,
+    task_topics)
 from robotics2_ros.ros.task_errors import task_errors_message
-from robotics2_ros.ros.visualization import MarkerGate, marker_specs, planar_arm_markers
+from robotics2_ros.ros.visualization import (
+    MarkerGate, marker_specs, planar_arm_markers, serial_arm_markers)
 
 QOS_DEPTH = 10
+#: URDF task types whose reference is one coordinate (std_msgs/Float64, base axes).
+SCALAR_TYPES = ('position_x', 'position_y', 'position_z')
 #: Topics this node publishes: no task's reference_topic may take one of them.
 OWN_TOPICS = ('joint_states', 'ee_position', 'second_link_height', 'task_values', 'task_errors',
               'singularity_flags', 'singularity_margins', 'markers')
@@ -76,10 +98,15 @@ PARAMETERS = documented_specs(OWN_PARAMETERS, ('reference',), with_limits=False)
 
 
 def _cross_check(values):
-    reason = (check_arm_geometry(values)
+    urdf = values['arm_model'] == URDF
+    # A URDF arm's joints and lengths come from its description, not link_lengths.
+    reason = ((None if urdf else check_arm_geometry(values))
               or check_stack(values, ('reference',), OWN_TOPICS))
     if reason:
         return reason
+    missing = [f'{name}.type' for name in values['tasks'] if urdf and not values[f'{name}.type']]
+    if missing:
+        return f'{", ".join(missing)} required with arm_model: urdf'
     if values['warn_threshold'] < values['singular_threshold']:
         return (f'warn_threshold = {values["warn_threshold"]} must be >= singular_threshold '
                 f'= {values["singular_threshold"]}')
@@ -94,6 +121,29 @@ class KinematicsNode(Node):
         specs = stack_parameter_specs(self, OWN_PARAMETERS, ('reference',), with_limits=False)
         self.params = declare_parameters(self, specs, _cross_check,
                                          on_change=self._on_parameters_set)
+        p = self.params
+        self.urdf = p['arm_model'] == URDF
+        self.log = ThrottledLog(self.get_logger())
+        self.last_report = None
+        self.level = None
+        self.stack = None
+
+        self.pub_ee = create_publisher(self, PointStamped, 'ee_position')
+        self.pub_values = create_publisher(self, Float64MultiArray, 'task_values')
+        self.pub_errors = create_publisher(self, Float64MultiArray, 'task_errors')
+        self.pub_flags = create_publisher(self, UInt8MultiArray, 'singularity_flags')
+        self.pub_margins = create_publisher(self, Float64MultiArray, 'singularity_margins')
+        self.pub_diag = create_publisher(self, DiagnosticArray, '/diagnostics')
+        self.pub_markers = create_publisher(self, MarkerArray, 'markers')
+        self.markers = MarkerGate(p['markers_rate_hz'])
+        if self.urdf:
+            self._start_urdf()
+        else:
+            self._start_planar()
+        self.diag_timer = self.create_timer(1.0 / p['diagnostics_rate_hz'],
+                                            self._publish_diagnostics)
+
+    def _start_planar(self):
         p = self.params
         self.stack = stack = build_stack(p)
         arm, tasks = stack.arm, stack.tasks
@@ -113,38 +163,19 @@ class KinematicsNode(Node):
         self.authority = levels_with_authority(
             lambda q: [t.jacobian(q) for t in tasks], arm.num_joints)
         self.has_authority = all(self.authority[1:])
-        for task, ok in zip(tasks[1:], self.authority[1:]):
-            if not ok:
-                self.get_logger().warning(
-                    f'task {task.name} has no authority in the null space of the tasks above '
-                    'at any configuration: it is degenerate everywhere, no algorithmic '
-                    'singularity is flagged for it')
+        self._warn_degenerate(tasks)
         self.reader = JointStateReader(p['joint_names'], p['strict_joint_names'])
-        self.log = ThrottledLog(self.get_logger())
         self.references = [None] * len(tasks)
         # The marker's end-effector reference: the position task on the tip of link n.
         self.ee_level = next((k for k, t in enumerate(tasks) if type(t) is LinkTipPosition
                               and t.link == arm.num_joints), None)
-        self.last_report = None
-        self.level = None
-
-        self.pub_ee = create_publisher(self, PointStamped, 'ee_position')
         self.pub_height = (create_publisher(self, Float64, 'second_link_height')
                            if self.exercise else None)
-        self.pub_values = create_publisher(self, Float64MultiArray, 'task_values')
-        self.pub_errors = create_publisher(self, Float64MultiArray, 'task_errors')
-        self.pub_flags = create_publisher(self, UInt8MultiArray, 'singularity_flags')
-        self.pub_margins = create_publisher(self, Float64MultiArray, 'singularity_margins')
-        self.pub_diag = create_publisher(self, DiagnosticArray, '/diagnostics')
-        self.pub_markers = create_publisher(self, MarkerArray, 'markers')
-        self.markers = MarkerGate(p['markers_rate_hz'])
         self.create_subscription(JointState, 'joint_states', self._on_joint_states, QOS_DEPTH)
         for level, (task, topics) in enumerate(zip(tasks, task_topics(p))):
             kind = PointStamped if task.dim == 2 else Float64
             create_side_subscription(self, kind, topics.reference,
                                      self._reference_callback(level, topics.reference))
-        self.diag_timer = self.create_timer(1.0 / p['diagnostics_rate_hz'],
-                                            self._publish_diagnostics)
         stack_text = ', '.join(f'{t.name} ({p[t.name + ".type"]} of link {t.link})'
                                for t in tasks)
         self.get_logger().info(
@@ -152,6 +183,59 @@ class KinematicsNode(Node):
             f'({p["joint_convention"]}), link lengths {p["link_lengths"]} m, tasks '
             f'{stack_text}, singular below {p["singular_threshold"]:g}, warn below '
             f'{p["warn_threshold"]:g}')
+
+    def _warn_degenerate(self, tasks):
+        for task, ok in zip(tasks[1:], self.authority[1:]):
+            if not ok:
+                self.get_logger().warning(
+                    f'task {task.name} has no authority in the null space of the tasks above '
+                    'at any configuration: it is degenerate everywhere, no algorithmic '
+                    'singularity is flagged for it')
+
+    def _start_urdf(self):
+        """Subscribe by task type now; the stack waits for a model (DescriptionSource)."""
+        p = self.params
+        names = list(p['tasks'])
+        self.exercise = self.case_applies = False
+        self.flag_labels = level_flag_labels(names)
+        self.margin_labels = level_margin_labels(names)
+        self.chain = None
+        self.topics = [t.reference for t in task_topics(p)]
+        # Link-frame references wait here (frame_id, position, rotation) for the next state.
+        self.pending = [None] * len(names)
+        self.references = [None] * len(names)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states_urdf,
+                                 QOS_DEPTH)
+        for level, (name, topic) in enumerate(zip(names, self.topics)):
+            kind = p[f'{name}.type']
+            if kind == 'posture':
+                continue  # its reference is its parameter
+            scalar = kind in SCALAR_TYPES
+            create_side_subscription(self, Float64 if scalar else PoseStamped, topic,
+                                     self._urdf_reference_callback(level, topic, scalar))
+        self.joint_names_given = 'joint_names' in given_names(self)
+        self.source = DescriptionSource(self, p, self._on_model)
+
+    def _on_model(self, chain):
+        """Take a new chain, or raise ValueError (naming the cause) to keep the old one."""
+        p = self.params
+        if self.joint_names_given and set(p['joint_names']) != set(chain.joint_names):
+            raise ValueError(f'joint_names {list(p["joint_names"])} are not the chain\'s '
+                             f'movable joints {list(chain.joint_names)}')
+        stack = build_spatial_stack(p, chain)
+        self.authority = levels_with_authority(stack.jacobians, chain.arm.num_joints)
+        self.has_authority = all(self.authority[1:])
+        self._warn_degenerate(stack.tasks)
+        self.reader = JointStateReader(chain.joint_names, p['strict_joint_names'])
+        self.frames = LinkFrames(chain.base_link, chain.links)
+        self.kinematic_links = tuple(dict.fromkeys(stack.links + (chain.tip_link,)))
+        self.chain, self.stack = chain, stack
+        stack_text = ', '.join(f'{t.name} ({t.type}' + (f' of {t.link})' if t.link else ')')
+                               for t in stack.tasks)
+        self.get_logger().info(
+            f'kinematics ready: chain {chain.base_link} -> {chain.tip_link}, joints '
+            f'{list(chain.joint_names)}, tasks {stack_text}, singular below '
+            f'{p["singular_threshold"]:g}, warn below {p["warn_threshold"]:g}')
 
     def _on_parameters_set(self, names):
         if 'diagnostics_rate_hz' in names:
@@ -208,6 +292,101 @@ class KinematicsNode(Node):
         self.pub_errors.publish(task_errors_message(stack.labels, errors))
         self.pub_flags.publish(uint8_array(report.flags(), self.flag_labels))
         self.pub_margins.publish(float64_array(report.margins(), self.margin_labels))
+        self._update_level(report)
+        level = self.level
+        if self.markers.due():
+            reference = None if self.ee_level is None else self.references[self.ee_level]
+            self.pub_markers.publish(planar_arm_markers(
+                stack.arm.joint_positions(q_abs), level, reference,
+                msg.header.stamp, self.params['frame_id']))
+
+    def _urdf_reference_callback(self, level, topic, scalar):
+        def on_reference(msg):
+            try:
+                if scalar:
+                    self.references[level] = read_finite((msg.data,), topic)
+                else:
+                    position, rotation = read_pose(msg.pose, topic)
+                    # Placed in base axes at the next joint_states: its frame may be a link,
+                    # whose pose needs a state (and a model).
+                    self.pending[level] = (msg.header.frame_id, position, rotation)
+            except InputError as err:
+                self.log.warn(f'{topic} dropped: {err}')
+        return on_reference
+
+    def _place_pending(self, q):
+        """Put the references that arrived since the last state in base axes, at q."""
+        for level, pending in enumerate(self.pending):
+            if pending is None:
+                continue
+            self.pending[level] = None
+            frame_id, position, rotation = pending
+            try:
+                link = self.frames.link_of(frame_id)
+            except InputError as err:
+                self.log.warn(f'{self.topics[level]} dropped: {err}', key=self.topics[level])
+                continue
+            if link is not None:
+                kin = self.stack.arm.kinematics(q, (link,), checked=True, jacobians=False)
+                position, rotation = pose_in_base(kin.positions[link], kin.rotations[link],
+                                                  position, rotation)
+            self.references[level] = (position, rotation)
+
+    def _on_joint_states_urdf(self, msg):
+        stack = self.stack
+        if stack is None:
+            return  # no model yet: DescriptionSource said once that it waits
+        try:
+            q, _ = self.reader.read(msg)
+        except InputError as err:
+            self.log.warn(f'joint_states dropped: {err}')
+            return
+        self._place_pending(q)
+        arm = stack.arm
+        kin = arm.kinematics(q, self.kinematic_links, checked=True)
+        values, jacobians, errors = [], [], []
+        for task, reference in zip(stack.tasks, self.references):
+            if task.link is None:  # posture: its reference is its parameter
+                values.append(q)
+                jacobians.append(np.eye(arm.num_joints))
+                errors += (np.asarray(task.reference) - q).tolist()
+                continue
+            position, rotation = kin.positions[task.link], kin.rotations[task.link]
+            value = task.value(position, rotation)
+            values.append(value)
+            jacobians.append(task.jacobian(kin.jacobians[task.link]))
+            if reference is None:
+                # Left out (labels say which are there): a NaN downstream is always a fault.
+                errors += [None] * task.dim
+            elif task.dim == 1:
+                errors += (reference - value).tolist()
+            else:
+                errors += task.error(position, rotation, *reference).tolist()
+        report = analyze_levels(jacobians, self.params['singular_threshold'], self.authority)
+        self.last_report = report
+
+        frame_id = self.chain.base_link
+        point = PointStamped()
+        point.header.stamp = msg.header.stamp
+        point.header.frame_id = frame_id
+        tip = kin.positions[self.chain.tip_link]
+        point.point.x, point.point.y, point.point.z = (float(v) for v in tip)
+        self.pub_ee.publish(point)
+        self.pub_values.publish(float64_array(
+            [float(v) for value in values for v in value], stack.labels))
+        self.pub_errors.publish(task_errors_message(stack.labels, errors))
+        self.pub_flags.publish(uint8_array(report.flags(), self.flag_labels))
+        self.pub_margins.publish(float64_array(report.margins(), self.margin_labels))
+        self._update_level(report)
+        if self.markers.due():
+            links = arm.kinematics(q, self.chain.links, checked=True, jacobians=False)
+            points = [links.positions[link] for link in self.chain.links]
+            frames = [(links.positions[link], links.rotations[link]) for link in stack.links]
+            self.pub_markers.publish(serial_arm_markers(points, frames, self.level,
+                                                        msg.header.stamp, frame_id))
+
+    def _update_level(self, report):
+        """Move the /diagnostics level (up at once, down past the hysteresis band)."""
         level = self._level(report)
         if self.level is not None and level < self.level:
             # Down only once the margins clear the band above the thresholds.
@@ -216,11 +395,6 @@ class KinematicsNode(Node):
         if level != self.level:
             self.level = level
             self._publish_diagnostics()
-        if self.markers.due():
-            reference = None if self.ee_level is None else self.references[self.ee_level]
-            self.pub_markers.publish(planar_arm_markers(
-                stack.arm.joint_positions(q_abs), level, reference,
-                msg.header.stamp, self.params['frame_id']))
 
     def _watched(self, report):
         """Return the margins that decide the level (m/rad)."""
@@ -248,8 +422,15 @@ class KinematicsNode(Node):
     def _publish_diagnostics(self):
         report = self.last_report
         name = f'{self.get_fully_qualified_name()}: singularities'
-        if report is None:
-            status = diagnostic_status(name, 'planar_3r_arm', DiagnosticStatus.STALE,
+        hardware = 'planar_3r_arm'
+        if self.urdf:
+            chain = self.chain
+            hardware = 'urdf_arm' if chain is None else f'{chain.base_link}->{chain.tip_link}'
+        if self.stack is None:
+            status = diagnostic_status(name, hardware, DiagnosticStatus.STALE,
+                                       'waiting for a valid robot_description', {})
+        elif report is None:
+            status = diagnostic_status(name, hardware, DiagnosticStatus.STALE,
                                        'no joint_states received yet', {})
         else:
             level = self.level
@@ -267,7 +448,7 @@ class KinematicsNode(Node):
                 values['sigma_min_je'] = report.sigma_min_je
             values.update(zip(self.flag_labels, flags))
             values['algorithmic_monitored'] = int(self.has_authority)
-            status = diagnostic_status(name, 'planar_3r_arm', level, text, values)
+            status = diagnostic_status(name, hardware, level, text, values)
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.pub_diag.publish(array)

@@ -1,4 +1,4 @@
-"""What the ROS viewers draw: ``robot_description`` and the ``markers`` of both arms.
+"""What the ROS viewers draw: ``robot_description`` and the ``markers`` of the arms.
 
 ``robot_description`` (std_msgs/String) is published once, reliable and transient local with
 depth 1, as robot_state_publisher publishes it, so a subscriber that joins later still gets
@@ -25,6 +25,8 @@ LINE_WIDTH = 0.04       # m
 JOINT_DIAMETER = 0.08   # m
 #: Length of the force arrow per newton [m/N].
 FORCE_SCALE = 0.05
+#: Length of a task frame's axes [m].
+FRAME_AXIS = 0.1
 
 #: Singularity levels (diagnostic_msgs' OK, WARN, ERROR) -> link colour (RGBA).
 LEVEL_COLOURS = {0: (0.2, 0.4, 0.9, 1.0), 1: (1.0, 0.6, 0.0, 1.0), 2: (0.9, 0.1, 0.1, 1.0)}
@@ -120,6 +122,38 @@ def planar_arm_markers(points, level, reference, stamp, frame_id, ns='arm3r'):
     else:
         target.pose.position = _point(reference)
     return MarkerArray(markers=[links, joints, target])
+
+
+def serial_arm_markers(points, frames, level, stamp, frame_id, ns='serial_arm'):
+    """MarkerArray of a URDF arm's chain and its task frames.
+
+    Args:
+        points: origins of the chain's links, base to tip [m], shape (k, 3), base_link axes.
+        frames: per task link, (origin (3,) [m], rotation (3, 3)) in base_link axes.
+        level: singularity level (0 OK, 1 WARN, 2 ERROR) for the chain's colour.
+        stamp: builtin_interfaces/Time of the joint_states drawn.
+        frame_id: frame of the points (base_link).
+        ns: marker namespace.
+
+    Markers: id 0 LINE_STRIP through the link origins, id 1 LINE_LIST of each task frame's
+    axes (x red, y green, z blue, ``FRAME_AXIS`` m long).
+
+    """
+    colour = LEVEL_COLOURS.get(level, LEVEL_COLOURS[2])
+    chain = _marker(stamp, frame_id, ns, 0, Marker.LINE_STRIP, colour,
+                    (0.5 * LINE_WIDTH, 0.0, 0.0))
+    chain.points = [_point3(p) for p in points]
+    axes = _marker(stamp, frame_id, ns, 1, Marker.LINE_LIST, (1.0, 1.0, 1.0, 1.0),
+                   (0.25 * LINE_WIDTH, 0.0, 0.0))
+    for origin, rotation in frames:
+        for k, rgb in enumerate(((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))):
+            axes.points += [_point3(origin), _point3(origin + FRAME_AXIS * rotation[:, k])]
+            axes.colors += [ColorRGBA(r=rgb[0], g=rgb[1], b=rgb[2], a=1.0)] * 2
+    return MarkerArray(markers=[chain, axes])
+
+
+def _point3(xyz):
+    return Point(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2]))
 
 
 def rp_arm_markers(ee, line_x, force, stamp, frame_id, ns='rp'):
