@@ -13,6 +13,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String, UInt8MultiArray
+from visualization_msgs.msg import Marker, MarkerArray
 
 from executables import exit_code_and_log, wait_until
 from robotics2_ros.ros.visualization import ROBOT_DESCRIPTION_QOS
@@ -23,6 +24,7 @@ pytestmark = pytest.mark.integration
 PANDA_XML = PANDA.read_text()
 PANDA_JOINTS = [f'panda_joint{i}' for i in range(1, 8)]
 PANDA_BASE, PANDA_TIP = 'panda_link0', 'panda_hand_tcp'
+PANDA_LINKS = [f'panda_link{i}' for i in range(9)] + ['panda_hand', PANDA_TIP]
 #: A generic Panda configuration (inside its limits, no axis aligned).
 PANDA_Q = np.array([0.3, -0.4, 0.2, -1.9, 0.25, 1.6, 0.5])
 REST = [0.1, -0.2, 0.3, -1.5, 0.0, 1.2, 0.4]
@@ -104,8 +106,9 @@ REST_LABELS = ','.join(f'rest.{j}' for j in PANDA_JOINTS)
 
 def check_panda_values(probe, js, fk, q):
     """Check the task values at q against the oracle's pose (and the posture's q)."""
-    state = joint_state(PANDA_JOINTS + ['panda_finger_joint1', 'panda_finger_joint2'],
-                        list(q) + [0.02, 0.02])
+    # By name: the fingers (extra joints) and the chain's joints in another order.
+    state = joint_state(['panda_finger_joint1'] + PANDA_JOINTS[::-1] + ['panda_finger_joint2'],
+                        [0.02] + list(q[::-1]) + [0.02])
     msg = latest_after(probe, js, state, 'task_values', lambda m: True)
     assert labels(msg) == f'{POSE_LABELS},{REST_LABELS}'
     position, rotvec = oracle_pose(fk, PANDA_BASE, PANDA_TIP, PANDA_JOINTS, q)
@@ -130,6 +133,19 @@ def test_panda_pose_values_errors_in_base_and_link_axes_and_margins_match_the_or
     np.testing.assert_allclose([tip.point.x, tip.point.y, tip.point.z],
                                oracle_pose(fk, PANDA_BASE, PANDA_TIP, PANDA_JOINTS, PANDA_Q)[0],
                                atol=1e-9)
+    # Markers: the chain through every link origin, the tool frame's axes at the tip.
+    probe.subscribe('markers', MarkerArray)
+    markers = latest_after(probe, js, state, 'markers', lambda m: True).markers
+    assert [m.header.frame_id for m in markers] == [PANDA_BASE] * 2
+    assert [m.type for m in markers] == [Marker.LINE_STRIP, Marker.LINE_LIST]
+    poses = [fk.relative(PANDA_BASE, link, dict(zip(PANDA_JOINTS, PANDA_Q)))
+             for link in PANDA_LINKS]
+    np.testing.assert_allclose([[p.x, p.y, p.z] for p in markers[0].points],
+                               [pose[:3, 3] for pose in poses], atol=1e-9)
+    tcp = poses[-1]
+    axes = np.array([[p.x, p.y, p.z] for p in markers[1].points])
+    np.testing.assert_allclose(axes, [tcp[:3, 3] + d for k in range(3)
+                                      for d in (np.zeros(3), 0.1 * tcp[:3, k])], atol=1e-9)
     # Before any reference only the posture has errors (the pose is left out, never NaN).
     errors = probe.received('task_errors')[-1]
     assert labels(errors) == REST_LABELS
