@@ -243,6 +243,34 @@ def test_a_five_joint_arm_follows_a_position_task_and_can_command_positions(
     np.testing.assert_allclose(command, q + qdot * period, atol=ATOL * period)
 
 
+def test_ros2_control_joint_limits_override_the_urdf_ones(probe, suite, tmp_path):
+    xml = PANDA.read_text()
+    body = ('tip_link: panda_hand_tcp\ntasks: [tool]\ntool:\n  type: pose\n'
+            '  desired_topic: tool_twist\njoint_limits:\n  panda_joint1:\n    has_velocity_limits: true\n'
+             '    max_velocity: 0.05\n')
+    suite.start('task_priority_controller', params_file=params_file(tmp_path, body, xml))
+    probe.subscribe('joint_velocity_commands', Float64MultiArray, depth=100)
+    js = probe.publisher('joint_states', JointState)
+    tool = probe.publisher('tool_twist', TwistStamped)
+    for pub in (js, tool):
+        probe.wait_for_subscribers(pub, timeout=20.0)
+    q = np.array([0.1, -0.4, 0.2, -2.0, 0.3, 1.6, 0.5])
+    # Turning the hand about the vertical asks joint 1 for far more than 0.05 rad/s.
+    v = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.5])
+    tool.publish(twist(v[:3], v[3:]))
+    fk = UrdfForwardKinematics(xml)
+    wanted = textbook_task_priority(
+        [fk.jacobian('panda_link0', 'panda_hand_tcp', PANDA_JOINTS, q)], [v])
+    # The URDF's own velocity limits (2.175 and 2.61 rad/s) and joint 1's new one, 0.05:
+    # saturation uniform scales the whole command into the box, its direction kept.
+    limits = np.array([0.05, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
+    assert abs(wanted[0]) > 0.05
+    expected = wanted * np.min(limits / np.abs(wanted))
+    command = settle_on(probe, js, joint_state(PANDA_JOINTS, q), expected)
+    np.testing.assert_allclose(command, expected, atol=ATOL)
+    assert abs(command[0]) <= 0.05 + 1e-12
+
+
 MIMIC_ARM = """<robot name="mimic_arm">
   <link name="base"/><link name="l1"/><link name="l2"/>
   <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
@@ -264,6 +292,9 @@ MIMIC_ARM = """<robot name="mimic_arm">
      "branches at link 'panda_hand'"),
     ('mimic joint on the chain', 'tasks: [t]\nt:\n  type: position', MIMIC_ARM,
      "joint 'j2' on the chain mimics 'j1'"),
+    ('limits of a joint off the chain', 'tip_link: panda_hand_tcp\ntasks: [t]\nt:\n'
+     '  type: position\njoint_limits:\n  panda_finger_joint1:\n    has_velocity_limits: '
+     'true\n    max_velocity: 0.1', 'PANDA', "off the chain: ['panda_finger_joint1']"),
 ])
 def test_a_description_the_controller_cannot_use_stops_it_naming_the_cause(
         tmp_path, namespace, case, body, description, named):
