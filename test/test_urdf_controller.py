@@ -246,8 +246,8 @@ def test_a_five_joint_arm_follows_a_position_task_and_can_command_positions(
 def test_ros2_control_joint_limits_override_the_urdf_ones(probe, suite, tmp_path):
     xml = PANDA.read_text()
     body = ('tip_link: panda_hand_tcp\ntasks: [tool]\ntool:\n  type: pose\n'
-            '  desired_topic: tool_twist\njoint_limits:\n  panda_joint1:\n    has_velocity_limits: true\n'
-             '    max_velocity: 0.05\n')
+            '  desired_topic: tool_twist\njoint_limits:\n  panda_joint1:\n'
+            '    has_velocity_limits: true\n    max_velocity: 0.05\n')
     suite.start('task_priority_controller', params_file=params_file(tmp_path, body, xml))
     probe.subscribe('joint_velocity_commands', Float64MultiArray, depth=100)
     js = probe.publisher('joint_states', JointState)
