@@ -57,6 +57,7 @@ from robotics2_ros.ros.arm_parameters import check_arm_geometry
 from robotics2_ros.ros.control_timing import ControlStep, StallClock
 from robotics2_ros.ros.conversions import (
     diagnostic_status, float64_array, InputError, JointStateReader, read_finite, stamp_ns)
+from robotics2_ros.ros.link_frames import LinkFrames
 from robotics2_ros.ros.input_freshness import InputFreshness, STALE_INPUT_POLICIES
 from robotics2_ros.ros.parameters import declare_parameters, given_names, ParameterSpec
 from robotics2_ros.ros.runtime import (
@@ -210,6 +211,7 @@ class TaskPriorityController(Node):
         self.stale = ()
         self.stack = self.law = self.chain = None
         self.twist_frames = {}  # level -> frame_id of its last twist (URDF arms)
+        self.frames = None  # the frame rule of a URDF arm's twists (LinkFrames)
 
         self.pub_cmd = create_publisher(self, Float64MultiArray, 'joint_velocity_commands')
         self.pub_residuals = create_publisher(self, Float64MultiArray, 'command_residuals')
@@ -270,6 +272,7 @@ class TaskPriorityController(Node):
             raise ValueError(reason)
         first = self.law is None
         self.chain = chain
+        self.frames = LinkFrames(chain.base_link, chain.links)
         self._install(stack, chain.joint_names, control_settings(p, stack, limits))
         self.last_sent = (-math.inf, None)
         if not first:
@@ -345,15 +348,9 @@ class TaskPriorityController(Node):
 
     def _twist_frame(self, frame_id):
         """Return the chain link a twist is in, '' for base axes (InputError for another)."""
-        chain = self.chain
-        if chain is None:
+        if self.frames is None:
             raise InputError('no robot_description yet')
-        if frame_id in ('', chain.base_link):
-            return ''
-        if frame_id in chain.links:
-            return frame_id
-        raise InputError(f'frame_id {frame_id!r} is neither empty, base_link {chain.base_link!r} '
-                         f'nor a link of the chain ({", ".join(chain.links[1:])})')
+        return self.frames.link_of(frame_id) or ''
 
     def _desired(self, values, q):
         """Per level the desired task velocity in base axes (None: zero), at configuration q."""
