@@ -19,6 +19,8 @@ from typing import Sequence
 
 import numpy as np
 
+from robotics2_ros.core.arms.configuration import checked_configuration
+
 ABSOLUTE = 'absolute'
 RELATIVE = 'relative'
 CONVENTIONS = (ABSOLUTE, RELATIVE)
@@ -84,13 +86,7 @@ class PlanarArm:
 
     def check_configuration(self, q: Sequence[float]) -> np.ndarray:
         """Return q as a float array of shape (n,), or raise ValueError if wrong or non-finite."""
-        q = np.asarray(q, dtype=float)
-        if q.shape != (self.num_joints,):
-            raise ValueError(
-                f'configuration has shape {q.shape}, expected ({self.num_joints},)')
-        if not np.all(np.isfinite(q)):
-            raise ValueError(f'configuration {q.tolist()} is not finite')
-        return q
+        return checked_configuration(q, self.num_joints)
 
     def link_tip_positions(self, q: Sequence[float]) -> np.ndarray:
         """Positions of the tips of links 1..n in the base frame [m], shape (n, 2).

@@ -21,6 +21,8 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
+from robotics2_ros.core.arms.configuration import checked_configuration
+
 
 @dataclass(frozen=True)
 class LinkKinematics:
@@ -80,13 +82,7 @@ class SerialArm:
 
     def check_configuration(self, q: Sequence[float]) -> np.ndarray:
         """Return q as a float array of shape (n,), or raise ValueError if wrong or non-finite."""
-        q = np.asarray(q, dtype=float)
-        if q.shape != (self.num_joints,):
-            raise ValueError(
-                f'configuration has shape {q.shape}, expected ({self.num_joints},)')
-        if not np.all(np.isfinite(q)):
-            raise ValueError(f'configuration {q.tolist()} is not finite')
-        return q
+        return checked_configuration(q, self.num_joints)
 
     def pinocchio_configuration(self, q: np.ndarray) -> np.ndarray:
         """Pinocchio's configuration vector (nq,) for joint positions q (n,)."""
