@@ -5,7 +5,8 @@
     python scripts/readme_tables.py --check  # exit 1 if README.md is out of date
 
 Each table sits between '<!-- parameters:NODE_MODULE -->' and '<!-- /parameters -->', where
-NODE_MODULE is a module of robotics2_ros.nodes.
+NODE_MODULE is a module of robotics2_ros.nodes (its PARAMETERS), or NODE_MODULE.NAME for another
+table of that module.
 """
 
 import importlib
@@ -18,14 +19,18 @@ sys.path.insert(0, str(REPO))
 
 from robotics2_ros.ros.parameters import markdown_table  # noqa: E402
 
-PATTERN = re.compile(r'(<!-- parameters:(\w+) -->\n)(.*?)(<!-- /parameters -->)', re.S)
+PATTERN = re.compile(r'(<!-- parameters:([\w.]+) -->\n)(.*?)(<!-- /parameters -->)', re.S)
 
 
 def render(text: str) -> str:
     """Return README text with every parameter table regenerated."""
     def table(match):
-        module = importlib.import_module(f'robotics2_ros.nodes.{match.group(2)}')
-        return match.group(1) + markdown_table(module.PARAMETERS) + '\n' + match.group(4)
+        name, _, attribute = match.group(2).partition('.')
+        module = importlib.import_module(f'robotics2_ros.nodes.{name}')
+        specs = getattr(module, attribute or 'PARAMETERS')
+        # A node's table ends with the parameters every node has; a partial one does not.
+        return (match.group(1) + markdown_table(specs, common=not attribute) + '\n'
+                + match.group(4))
     return PATTERN.sub(table, text)
 
 

@@ -64,7 +64,7 @@ from robotics2_ros.ros.runtime import (
     create_publisher, create_side_subscription, EXECUTOR_PARAMETER, main_for, ThrottledLog)
 from robotics2_ros.ros.stack_parameters import (
     build_spatial_stack, build_stack, check_joint_limits, check_stack, documented_specs,
-    joint_limits, limit_scope, stack_parameter_specs, task_topics)
+    documented_urdf_task_specs, joint_limits, limit_scope, stack_parameter_specs, task_topics)
 from robotics2_ros.ros.task_errors import TaskErrorReader
 from robotics2_ros.ros.topic_types import wrong_type_publishers
 
@@ -131,6 +131,8 @@ OWN_PARAMETERS = [
 ]
 #: The table for the default stack and a joint ``<joint>`` (README); the node builds its own.
 PARAMETERS = documented_specs(OWN_PARAMETERS, ('desired',), with_limits=True)
+#: A task's parameters with ``arm_model: urdf`` (README).
+URDF_TASK_PARAMETERS = documented_urdf_task_specs(('desired',))
 
 
 def _cross_check(values):

@@ -389,10 +389,10 @@ def _type_name(spec: ParameterSpec) -> str:
     return f'{name} array' if spec.is_array else name
 
 
-def markdown_table(specs: Sequence[ParameterSpec]) -> str:
-    """Render specs, then ``common_specs()``, as the README's table (name, default, unit...)."""
+def markdown_table(specs: Sequence[ParameterSpec], common: bool = True) -> str:
+    """Render specs, then ``common_specs()`` (a node's whole table), as a README table."""
     lines = ['| parameter | default | unit | accepted | meaning |', '|---|---|---|---|---|']
-    for s in list(specs) + common_specs():
+    for s in list(specs) + (common_specs() if common else []):
         default = list(s.default) if s.is_array else s.default
         ro = ' (read-only)' if s.read_only else ''
         lines.append(f'| `{s.name}` | `{default}` | {s.unit or "-"} | {s.accepted()} | '

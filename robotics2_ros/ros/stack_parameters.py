@@ -359,6 +359,11 @@ def task_topics(values: dict) -> list:
                        values.get(f'{name}.reference_topic')) for name in values['tasks']]
 
 
+def documented_urdf_task_specs(topics: Sequence[str]) -> list:
+    """Return the per-task table of ``arm_model: urdf`` for a task ``<task>`` (README)."""
+    return _urdf_task_specs(['<task>'], topics)
+
+
 def documented_specs(base_specs: Sequence[ParameterSpec], topics: Sequence[str],
                      with_limits: bool) -> list:
     """Return the table for the default stack and a joint named ``<joint>`` (README)."""
