@@ -235,3 +235,28 @@ def test_link_task_values_and_errors_meet_their_definitions():
         task = LinkTask('t', kind, chain.tip_link)
         assert_allclose(task.error(pose[:3, 3], pose[:3, :3], ref_position, ref_rotation),
                         error[rows], atol=1e-12)
+
+
+def _two_joint_arm(second_type: str) -> str:
+    return f"""<robot name="two">
+  <link name="base"/><link name="l1"/><link name="l2"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint>
+  <joint name="j2" type="{second_type}"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0.3 0 0"/><axis xyz="0 0 1"/></joint>
+</robot>"""
+
+
+@pytest.mark.parametrize('kind', ['floating', 'planar'])
+def test_a_floating_or_planar_joint_on_the_chain_is_refused_naming_it(kind):
+    with pytest.raises(UrdfError, match=f"joint 'j2' on the chain is {kind}"):
+        load_chain(_two_joint_arm(kind))
+
+
+def test_a_joint_without_its_parent_link_or_a_second_root_is_refused():
+    with pytest.raises(UrdfError, match="joint 'j2' names the unknown link 'l1x'"):
+        load_chain(_two_joint_arm('revolute').replace('<parent link="l1"/>',
+                                                      '<parent link="l1x"/>'))
+    with pytest.raises(UrdfError, match='one root link'):
+        load_chain(_two_joint_arm('revolute').replace('<link name="l2"/>',
+                                                      '<link name="l2"/><link name="loose"/>'))
