@@ -9,7 +9,11 @@ controller's ``method`` parameter, marks the segment on ``/demo/segment`` and pl
 scenario's 3R part with the ``scenario`` executable, while the RP part plays for the whole run.
 Then (unless ``--no-limits``) the joint-limit part: the 3R nodes stop, and two
 plant/controller pairs in ``/limits/sns`` and ``/limits/clamp`` get the same velocity under the
-same limit on joint2 (``robotics2_ros.tools.limits_demo``).  At the end it stops everything
+same limit on joint2 (``robotics2_ros.tools.limits_demo``).  Then (unless ``--no-urdf``) the
+spatial part on real arms' URDFs (example-robot-data), five pairs under ``/urdf`` side by side:
+the Panda's pose with a posture below it, sns against clamping at panda_joint1's limit, and
+the UR5 through its wrist singularity with robust against task_priority
+(``robotics2_ros.tools.urdf_demo``).  At the end it stops everything
 with Ctrl-C, reads the bag back, prints the summary table and
 writes summary.md/json and the plots into ``--output`` (default
 ``$ROS_HOME/robotics2_ros/demo/<date-time>``, ``ROS_HOME`` defaulting to ``~/.ros``: outside
@@ -34,7 +38,7 @@ from rclpy.utilities import remove_ros_args
 from std_msgs.msg import Float64MultiArray, String, UInt8MultiArray
 from std_srvs.srv import Trigger
 
-from robotics2_ros.tools import limits_demo
+from robotics2_ros.tools import limits_demo, urdf_demo
 from robotics2_ros.tools.demo_summary import RP_COMMAND_TIMEOUT, summarize
 from robotics2_ros.tools.processes import dds_environment, ManagedProcess, share_file
 from robotics2_ros.tools.cli import positive_float
@@ -87,6 +91,9 @@ def parse_args(argv):
     parser.add_argument('--no-plots', action='store_true', help='do not draw the PNG plots')
     parser.add_argument('--no-limits', action='store_true',
                         help='skip the joint-limit part (sns against clamping, /limits/*)')
+    parser.add_argument('--no-urdf', action='store_true',
+                        help='skip the URDF part (Panda and UR5 from example-robot-data, '
+                        '/urdf/*)')
     parser.add_argument('--methods', default=','.join(METHODS),
                         help='comma-separated controller methods to compare, in order '
                         f'(default {",".join(METHODS)})')
@@ -131,6 +138,8 @@ class Demo:
         self.node = None
         self.limits_node = None
         self.limits_done = False
+        self.urdf_node = None
+        self.urdf_done = False
         self.stopped = []  # processes stopped on purpose before the end
         self.executor = None
         self._last_progress = 0.0
@@ -153,8 +162,10 @@ class Demo:
 
     # Processes ----------------------------------------------------------------------------
 
-    def _start(self, name, *args, namespace=None, config=None, params=None, tag=None):
-        params_file = share_file('config', config) if config else None
+    def _start(self, name, *args, namespace=None, config=None, params=None, tag=None,
+               params_file=None):
+        if config:
+            params_file = share_file('config', config)
         log = self.logs / f'{tag or name}.log'
         proc = ManagedProcess(name, args, namespace=namespace, params_file=params_file,
                               params=params, log_path=log)
@@ -326,6 +337,15 @@ class Demo:
         self._spin_for(0.5)
         if not self.options.no_limits:
             self._limits()
+        if not self.options.no_urdf:
+            self._urdf()
+
+    def _stop_namespace(self, prefix):
+        """Stop the processes under ``prefix`` on purpose (their part is done)."""
+        for proc in self.procs:
+            if proc.label.startswith(f'{prefix}/') and proc not in self.stopped:
+                proc.stop()
+                self.stopped.append(proc)
 
     def _limits(self):
         """Run the joint-limit part: the same velocity for sns and for clamping."""
@@ -333,10 +353,7 @@ class Demo:
         # The 3R suite has done its part: stopping it leaves the cores to the four processes
         # of this part, whose loops run at 100 Hz each.  The RP part plays on to its end.
         self.node.player.publish_zeros()
-        for proc in self.procs:
-            if proc.label.startswith(f'{NS_3R}/'):
-                proc.stop()
-                self.stopped.append(proc)
+        self._stop_namespace(NS_3R)
         for executable, namespace, params in limits_demo.processes():
             self._start(executable, namespace=namespace, params=params,
                         tag=f'{namespace.strip("/").replace("/", "_")}_{executable}')
@@ -362,6 +379,54 @@ class Demo:
         self._spin_for(0.3)
         self.limits_done = True
 
+    def _urdf(self):
+        """Run the URDF part: five plant/controller pairs on the Panda and the UR5 at once."""
+        self.segment = 'urdf arms'
+        # The parts before have done theirs: their loops would only take the cores (two, on
+        # a small machine) from the ten processes of this one.
+        self.node.player.publish_zeros()
+        self._stop_namespace(NS_3R)
+        self._stop_namespace(limits_demo.NS_LIMITS)
+        try:
+            specs = urdf_demo.processes()
+        except FileNotFoundError as err:
+            raise DemoError(str(err)) from err
+        for executable, namespace, params in specs:
+            tag = f'{namespace.strip("/").replace("/", "_")}_{executable}'
+            # A URDF does not fit on a command line (-p): it goes in a params file.
+            path = urdf_demo.write_params_file(params, self.resolve_output() / 'params' /
+                                               f'{tag}.yaml')
+            self._start(executable, namespace=namespace, params_file=path, tag=tag)
+        self.urdf_node = urdf_demo.UrdfNode()
+        self.executor.add_node(self.urdf_node)
+        self._wait(self.urdf_node.ready, 60.0,
+                   'the URDF controllers to subscribe to their desired twists')
+        for name in urdf_demo.NAMES:
+            namespace = urdf_demo.namespace(name)
+            self._wait(lambda ns=namespace: self._node_has(f'{ns}/joint_states',
+                                                           'task_priority_controller')
+                       and self._node_has(f'{ns}/joint_velocity_commands', 'arm_simulator'),
+                       30.0, f'the plant and the controller in {namespace} to connect')
+        self._wait(lambda: all(self._recorder_has(t) for t in urdf_demo.recorded_topics()),
+                   30.0, "the recorder to subscribe to the URDF part's topics")
+        self._wait(lambda: all(c.service_is_ready() for c in self.urdf_node.reset_clients),
+                   30.0, 'the URDF plants\' reset services')
+        self._spin_for(0.5)
+        futures = [c.call_async(Trigger.Request()) for c in self.urdf_node.reset_clients]
+        self._wait(lambda: all(f.done() for f in futures), 10.0, 'the URDF plants to reset')
+        failed = [f.result().message for f in futures if not f.result().success]
+        if failed:
+            raise DemoError(f'arm_simulator/reset failed: {failed}')
+        duration = urdf_demo.PLAY_SECONDS
+        print(f'[demo] segment urdf arms (Panda pose + posture, sns and clamp at '
+              f"{urdf_demo.LIMITED_JOINT}'s limit, UR5 wrist singularity with robust and "
+              f'task_priority): {duration:.1f} s')
+        self.urdf_node.playing = True
+        self._spin_for(duration)
+        self.urdf_node.playing = False
+        self._spin_for(0.3)
+        self.urdf_done = True
+
     def _shutdown(self, code):
         print('[demo] stopping the suite')
         # Players and the suite first, the recorder last so that it sees everything.
@@ -373,9 +438,10 @@ class Demo:
                 print(f'[demo] {proc.label} exited {exit_code}; see {proc.log_path}',
                       file=sys.stderr)
                 code = 1
-        if self.limits_node is not None:
-            self.executor.remove_node(self.limits_node)
-            self.limits_node.destroy_node()
+        for extra in (self.limits_node, self.urdf_node):
+            if extra is not None:
+                self.executor.remove_node(extra)
+                extra.destroy_node()
         if self.node is not None:
             self.executor.remove_node(self.node)
             self.node.destroy_node()
@@ -400,6 +466,13 @@ class Demo:
             table += '\n\n' + limits_demo.table(results)
             (self.output / 'limits.json').write_text(json.dumps(
                 {k: vars(r) for k, r in results.items()}, indent=2) + '\n')
+        urdf_samples = None
+        if self.urdf_done:
+            urdf_samples = urdf_demo.samples_from_bag(read_bag(
+                self.bag, urdf_demo.recorded_topics()))
+            results = urdf_demo.analyse(urdf_samples)
+            table += '\n\n' + urdf_demo.table(results)
+            (self.output / 'urdf.json').write_text(json.dumps(results, indent=2) + '\n')
         (self.output / 'summary.md').write_text(
             f'# Demo summary: scenario {self.options.scenario}\n\n{table}\n')
         (self.output / 'summary.json').write_text(summary.to_json())
@@ -412,6 +485,9 @@ class Demo:
             if limits_samples is not None:
                 paths.append(self.output / 'plots' / 'joint_limits.png')
                 limits_demo.plot(limits_samples, paths[-1])
+            if urdf_samples is not None:
+                paths.append(self.output / 'plots' / 'urdf_arms.png')
+                urdf_demo.plot(urdf_samples, paths[-1])
             for path in paths:
                 print(f'[demo] plot:    {path}')
         return 0
