@@ -410,7 +410,7 @@ class Demo:
         self._wait(lambda: all(self._recorder_has(t) for t in urdf_demo.recorded_topics()),
                    30.0, "the recorder to subscribe to the URDF part's topics")
         self._wait(lambda: all(c.service_is_ready() for c in self.urdf_node.reset_clients),
-                   30.0, 'the URDF plants\' reset services')
+                   30.0, "the URDF plants' reset services")
         self._spin_for(0.5)
         futures = [c.call_async(Trigger.Request()) for c in self.urdf_node.reset_clients]
         self._wait(lambda: all(f.done() for f in futures), 10.0, 'the URDF plants to reset')
