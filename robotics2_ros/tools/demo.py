@@ -423,8 +423,8 @@ class Demo:
               f'task_priority): {duration:.1f} s')
         self.urdf_node.playing = True
         self._spin_for(duration)
-        self.urdf_node.playing = False
-        self._spin_for(0.3)
+        self.urdf_node.stop()
+        self._spin_for(0.4)
         self.urdf_done = True
 
     def _shutdown(self, code):

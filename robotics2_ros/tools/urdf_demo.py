@@ -33,6 +33,7 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from robotics2_ros.core.arms.serial import rotation_vector
+from robotics2_ros.core.solvers.velocity_ik import pseudoinverse
 from robotics2_ros.ros.urdf_model import load_chain
 
 NS_URDF = '/urdf'
@@ -242,6 +243,7 @@ class UrdfNode(Node):
     def __init__(self, rate_hz: float = RATE_HZ):
         super().__init__('demo_urdf')
         self.playing = False
+        self.stop_ticks = 0      # zero twists still to send after the play
         self.twists = {name: twist(name) for name in NAMES}
         self.pubs = {name: self.create_publisher(TwistStamped, twist_topic(name), 10)
                      for name in NAMES}
@@ -257,14 +259,21 @@ class UrdfNode(Node):
                        for i in self.get_subscriptions_info_by_topic(twist_topic(name)))
                    for name in NAMES)
 
+    def stop(self, ticks: int = 5):
+        """End the play with ``ticks`` zero twists (the controllers hold a twist for 0.5 s)."""
+        self.playing = False
+        self.stop_ticks = ticks
+
     def _tick(self):
-        if not self.playing:
+        if not self.playing and self.stop_ticks <= 0:
             return
+        stopping = not self.playing
+        self.stop_ticks -= stopping
         stamp = self.get_clock().now().to_msg()
         for name, pub in self.pubs.items():
             msg = TwistStamped()
             msg.header.stamp = stamp
-            values = self.twists[name]
+            values = np.zeros(6) if stopping else self.twists[name]
             (msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z) = values[:3]
             (msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z) = values[3:]
             pub.publish(msg)
@@ -281,7 +290,8 @@ class Recorded:
     t: np.ndarray                # s, joint_states header stamps
     q: np.ndarray                # (k, n) rad, chain order
     qdot: np.ndarray             # (k, n) rad/s, the command the plant applied
-    play: Optional[tuple]        # (first, last) twist stamp [s], or None
+    twists: np.ndarray           # (m, 7): header stamp [s], then the twist as played
+    play: Optional[tuple]        # (first, last) stamp of a non-zero twist [s], or None
 
 
 def samples_from_bag(messages) -> Dict[str, Recorded]:
@@ -300,15 +310,18 @@ def samples_from_bag(messages) -> Dict[str, Recorded]:
                 rows[name].append((_stamp(msg), [msg.position[index[j]] for j in joints],
                                    [velocity[index[j]] for j in joints]))
         elif topic in twists:
-            stamps[twists[topic]].append(_stamp(msg))
+            lin, ang = msg.twist.linear, msg.twist.angular
+            stamps[twists[topic]].append((_stamp(msg), lin.x, lin.y, lin.z, ang.x, ang.y, ang.z))
     out = {}
     for name in NAMES:
         data = sorted(rows[name], key=lambda r: r[0])
         n = len(variant(name).start)
+        played = np.array(sorted(stamps[name])).reshape(-1, 7)
+        moving = played[np.abs(played[:, 1:]).max(axis=1) > 0, 0]
         out[name] = Recorded(np.array([r[0] for r in data]),
                              np.array([r[1] for r in data]).reshape(-1, n),
-                             np.array([r[2] for r in data]).reshape(-1, n),
-                             (min(stamps[name]), max(stamps[name])) if stamps[name] else None)
+                             np.array([r[2] for r in data]).reshape(-1, n), played,
+                             (moving.min(), moving.max()) if moving.size else None)
     return out
 
 
@@ -322,33 +335,54 @@ def _rotation(axis_angle: np.ndarray) -> np.ndarray:
     return np.eye(3) + np.sin(angle) * skew + (1 - np.cos(angle)) * skew @ skew
 
 
-def tracking(name: str, rec: Recorded) -> dict:
-    """Tool pose against the integrated twist, over time from the first twist played.
+def integrated_twist(twists: np.ndarray, times: np.ndarray) -> tuple:
+    """Integrate the recorded twists, each held from its stamp to the next, up to ``times``.
 
-    Returns arrays ``t`` [s, from the first twist], ``position_error`` [m] and
+    Returns the displacement [m] (k, 3) and the rotations (k, 3, 3) at each time, in base
+    axes (an angular velocity in base axes turns R into exp([w] dt) R).
+    """
+    displacement, rotations = [], []
+    stamps, values = twists[:, 0], twists[:, 1:]
+    ends = np.append(stamps[1:], np.inf)
+    for t in times:
+        held = np.clip(np.minimum(ends, t) - stamps, 0.0, None)
+        displacement.append(held @ values[:, :3])
+        rotation = np.eye(3)
+        for dt, w in zip(held, values[:, 3:]):
+            if dt > 0:
+                rotation = _rotation(w * dt) @ rotation
+        rotations.append(rotation)
+    return np.array(displacement).reshape(-1, 3), np.array(rotations).reshape(-1, 3, 3)
+
+
+def tracking(name: str, rec: Recorded) -> dict:
+    """Tool pose against the integrated recorded twists, from the first twist played on.
+
+    Returns arrays ``t`` [s, from the first non-zero twist], ``position_error`` [m] and
     ``orientation_error`` [rad, angle of R R_expected^T]; the start pose is the last state
-    before the first twist, the expected pose p0 + v t, exp(w t) R0 while the twist plays and
-    where it stopped after.
+    before the first twist.
     """
     v = variant(name)
     if rec.play is None or len(rec.t) < 2:
         return {'t': np.zeros(0), 'position_error': np.zeros(0),
                 'orientation_error': np.zeros(0)}
-    first, last = rec.play
+    first = rec.play[0]
     before = np.flatnonzero(rec.t <= first)
     p0, r0 = tool_pose(v, rec.q[before[-1] if before.size else 0])
-    values = twist(name)
-    keep = rec.t >= first
+    keep = _graded(rec) & (rec.t >= first)
+    displacement, rotations = integrated_twist(rec.twists, rec.t[keep])
     t = rec.t[keep] - first
     position_error, orientation_error = [], []
-    for tau, q in zip(t, rec.q[keep]):
+    for q, dp, dr in zip(rec.q[keep], displacement, rotations):
         p, r = tool_pose(v, q)
-        played = min(tau, last - first + 1.0 / RATE_HZ)
-        position_error.append(np.linalg.norm(p - p0 - values[:3] * played))
-        expected = _rotation(values[3:] * played) @ r0
-        orientation_error.append(np.linalg.norm(rotation_vector(r @ expected.T)))
+        position_error.append(np.linalg.norm(p - p0 - dp))
+        orientation_error.append(np.linalg.norm(rotation_vector(r @ (dr @ r0).T)))
     return {'t': t, 'position_error': np.array(position_error),
             'orientation_error': np.array(orientation_error)}
+
+
+#: s, how long after the last twist a sample is still graded (the arm has stopped by then).
+SETTLE = 0.3
 
 
 def _played(rec: Recorded) -> np.ndarray:
@@ -359,6 +393,28 @@ def _played(rec: Recorded) -> np.ndarray:
     return np.arange(len(rec.t)) >= (before[-1] if before.size else 0)
 
 
+def _graded(rec: Recorded) -> np.ndarray:
+    """Mask of the played samples up to ``SETTLE`` after the last twist."""
+    if rec.play is None:
+        return np.zeros(len(rec.t), bool)
+    return _played(rec) & (rec.t <= rec.play[1] + SETTLE)
+
+
+def pose_alone(rec: Recorded) -> np.ndarray:
+    """Return where the pose task alone would leave the Panda: q [rad] at the play's end.
+
+    The same twist from the same recorded start, J^+ v integrated with the core's model at
+    the plants' rate: what the posture task changes, in the null space of the pose.
+    """
+    v = variant('pose')
+    q = rec.q[_played(rec)][0].copy()
+    values = twist('pose')
+    steps = int(round((rec.play[1] - rec.play[0] + 1.0 / RATE_HZ) * PLANT_RATE_HZ))
+    for _ in range(steps):
+        q = q + pseudoinverse(tool_jacobian(v, q))[0] @ values / PLANT_RATE_HZ
+    return q
+
+
 def analyse(samples: Dict[str, Recorded]) -> dict:
     """Return the figures of merit of every variant (JSON-friendly floats), by variant name."""
     nan = float('nan')
@@ -366,7 +422,7 @@ def analyse(samples: Dict[str, Recorded]) -> dict:
     for name, rec in samples.items():
         v = variant(name)
         result = {'samples': int(len(rec.t))}
-        mask = _played(rec)
+        mask = _graded(rec)
         if mask.sum() < 2:
             out[name] = result
             continue
@@ -380,6 +436,10 @@ def analyse(samples: Dict[str, Recorded]) -> dict:
             reference = posture_reference()
             result['posture_error_start'] = float(np.linalg.norm(q[0] - reference))
             result['posture_error_end'] = float(np.linalg.norm(q[-1] - reference))
+            result['joint1_end'] = float(q[-1, 0])
+            alone = pose_alone(rec)
+            result['pose_alone_posture_error_end'] = float(np.linalg.norm(alone - reference))
+            result['pose_alone_joint1_end'] = float(alone[0])
         if v.task == 'position':
             limit = chain(v).limits[0].max_position
             direction = limit_direction()
@@ -420,11 +480,17 @@ def table(results: dict) -> str:
         f'{_list(p[3:])} rad/s, base axes; posture: start with joint 1 + {POSTURE_OFFSET:g} '
         f'rad, gain {POSTURE_GAIN:g})', '',
         '| controller | position error [m] | orientation error [rad] | posture error at start '
-        '[rad] | posture error at end [rad] |', '|---|---|---|---|---|',
-        f'| {LABELS["pose"]} | {_f(results, "pose", "max_position_error", ".2e")} | '
+        f'[rad] | posture error at end [rad] | {LIMITED_JOINT} at the end (reference '
+        f'{posture_reference()[0]:g}) [rad] |', '|---|---|---|---|---|---|',
+        f'| {LABELS["pose"]} + posture | {_f(results, "pose", "max_position_error", ".2e")} | '
         f'{_f(results, "pose", "max_orientation_error", ".2e")} | '
         f'{_f(results, "pose", "posture_error_start", ".3f")} | '
-        f'{_f(results, "pose", "posture_error_end", ".3f")} |', '',
+        f'{_f(results, "pose", "posture_error_end", ".3f")} | '
+        f'{_f(results, "pose", "joint1_end", ".3f")} |',
+        f'| pose alone (the core, offline, same start and twist) | - | - | '
+        f'{_f(results, "pose", "posture_error_start", ".3f")} | '
+        f'{_f(results, "pose", "pose_alone_posture_error_end", ".3f")} | '
+        f'{_f(results, "pose", "pose_alone_joint1_end", ".3f")} |', '',
         f'Joint limit on the Panda: {LIMITED_JOINT} <= '
         f'{_f(results, "sns", "limit", ".4f")} rad (URDF), {PANDA_TIP} at '
         f'{np.linalg.norm(s[:3]):g} m/s along {_list(limit_direction(), 3)} (base axes)',
