@@ -14,6 +14,7 @@ from rosbags.rosbag2 import Reader
 import yaml
 
 from executables import executable_path, REPO
+from urdf_oracles import PANDA, UR5, UrdfForwardKinematics
 
 pytestmark = pytest.mark.integration
 
@@ -31,7 +32,12 @@ SUITE_TOPICS = (
 #: command computed at the wrong state or with a sign error misses by 1e-4 and more.
 TIGHT = 1e-9
 PLOTS = ('task_errors', 'joint_velocity_commands', 'singularity_margins', 'arm_poses',
-         'rp_arm', 'rp_hybrid', 'joint_limits')
+         'rp_arm', 'rp_hybrid', 'joint_limits', 'urdf_arms')
+PANDA_JOINTS = [f'panda_joint{i}' for i in range(1, 8)]
+UR5_JOINTS = ['shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint',
+              'wrist_2_joint', 'wrist_3_joint']
+#: panda_joint1's upper limit in the Panda's URDF [rad].
+PANDA_JOINT1_MAX = 2.8973
 
 
 def message_class(msgtype):
@@ -372,6 +378,118 @@ def test_demo_joint_limit_part_sns_holds_the_limit_and_the_path_clamping_leaves_
     assert 'Joint limit: joint2 <= 0.9 rad' in (out / 'summary.md').read_text()
 
 
+def urdf_states(messages, name, joints):
+    """(stamp [s], positions, velocities) in ``joints`` order of /urdf/<name>/joint_states."""
+    out = []
+    for _, m in messages[f'/urdf/{name}/joint_states']:
+        index = {n: i for i, n in enumerate(m.name)}
+        out.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
+                    np.array([m.position[index[j]] for j in joints]),
+                    np.array([m.velocity[index[j]] for j in joints])))
+    return out
+
+
+def played_window(messages, name):
+    """(first, last) header stamp [s] of a non-zero twist played into /urdf/<name>."""
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+              for _, m in messages[f'/urdf/{name}/tool_twist']
+              if any((m.twist.linear.x, m.twist.linear.y, m.twist.linear.z, m.twist.angular.x,
+                      m.twist.angular.y, m.twist.angular.z))]
+    return min(stamps), max(stamps)
+
+
+def test_demo_urdf_panda_sns_holds_joint1_and_the_line_clamping_leaves_it(demo_run):
+    # The oracle: the bag's joint_states through the numpy forward kinematics of the URDF
+    # (no Pinocchio, no robotics2_ros), the line from the tool's recorded start.
+    out, _ = demo_run
+    messages = read_all(out / 'bag')
+    fk = UrdfForwardKinematics(PANDA.read_text())
+    off, travel = {}, {}
+    for name in ('sns', 'clamp'):
+        states = urdf_states(messages, name, PANDA_JOINTS)
+        first, last = played_window(messages, name)
+        assert len(states) > 100, (name, len(states))
+        q1 = [q[0] for _, q, _ in states]
+        # The plant holds the URDF's limit, whatever the controller says: both stay inside.
+        assert max(q1) <= PANDA_JOINT1_MAX + 1e-9, (name, max(q1))
+        # Both reached it (from 2.8 rad: 0.097 rad below).
+        assert max(q1) > PANDA_JOINT1_MAX - 1e-3, (name, max(q1))
+        start = [q for t, q, _ in states if t <= first][-1]
+        graded = [q for t, q, _ in states if first <= t <= last + 0.3]
+        tip = np.array([fk.relative('panda_link0', 'panda_hand_tcp',
+                                    dict(zip(PANDA_JOINTS, q)))[:3, 3] for q in graded])
+        p0 = fk.relative('panda_link0', 'panda_hand_tcp', dict(zip(PANDA_JOINTS, start)))[:3, 3]
+        direction = np.array([-p0[1], p0[0], 0.0]) / math.hypot(p0[0], p0[1])
+        rel = tip - p0
+        off[name] = np.linalg.norm(rel - np.outer(rel @ direction, direction), axis=1).max()
+        travel[name] = rel[-1] @ direction
+    # SNS moved the other joints to keep the line (1.7 mm seen, a one-step command latency
+    # through ROS adds to the 0.7 mm of the offline design); clamping left it by 0.1 m.
+    assert off['sns'] < 0.01 and travel['sns'] > 0.2, (off, travel)
+    assert off['clamp'] > 0.02 and off['clamp'] > 3 * off['sns'], off
+    results = json.loads((out / 'urdf.json').read_text())
+    for name in ('sns', 'clamp'):
+        assert results[name]['off_path'] == pytest.approx(off[name], abs=1e-6), name
+        assert results[name]['max_position'] <= PANDA_JOINT1_MAX + 1e-9
+    summary = (out / 'summary.md').read_text()
+    assert 'Joint limit on the Panda: panda_joint1 <= 2.8973 rad (URDF)' in summary
+    assert '| sns | 2.897' in summary
+
+
+def test_demo_urdf_ur5_robust_passes_the_wrist_singularity_task_priority_races(demo_run):
+    out, _ = demo_run
+    messages = read_all(out / 'bag')
+    speed, wrist = {}, {}
+    for name in ('task_priority', 'robust'):
+        states = urdf_states(messages, name, UR5_JOINTS)
+        assert len(states) > 100, (name, len(states))
+        # The plant reports the command it applied: the joint speeds the arm really ran.
+        speed[name] = max(np.abs(v).max() for _, _, v in states)
+        wrist[name] = states[-1][1][4]
+    # The undamped solve runs into the URDF's velocity limits near wrist 2 = 0 (3.2 rad/s),
+    # the damped one stays well below (0.66 seen) and passes through to the other side.
+    assert speed['robust'] < 0.5 * speed['task_priority'], speed
+    assert wrist['robust'] < -0.05 and wrist['task_priority'] > wrist['robust'] + 0.1, wrist
+    # At the end both wrists are still (the play over): the table's numbers are final.
+    results = json.loads((out / 'urdf.json').read_text())
+    assert results['robust']['max_joint_speed'] == pytest.approx(speed['robust'])
+    assert results['robust']['min_sigma'] < 0.05  # the pass went near the singular pose
+    fk = UrdfForwardKinematics(UR5.read_text())
+    q0 = urdf_states(messages, 'robust', UR5_JOINTS)[0][1]
+    # The oracle's Jacobian rank at the start: regular, so the twist asked for was feasible.
+    jac = fk.jacobian('base_link', 'tool0', UR5_JOINTS, q0)
+    assert np.linalg.svd(jac, compute_uv=False).min() > 0.01
+    assert 'Wrist singularity of the UR5' in (out / 'summary.md').read_text()
+
+
+def test_demo_urdf_panda_pose_tracked_with_the_posture_in_its_null_space(demo_run):
+    out, _ = demo_run
+    messages = read_all(out / 'bag')
+    fk = UrdfForwardKinematics(PANDA.read_text())
+    states = urdf_states(messages, 'pose', PANDA_JOINTS)
+    first, last = played_window(messages, 'pose')
+    start = [q for t, q, _ in states if t <= first][-1]
+    end = [q for t, q, _ in states if t <= last + 0.3][-1]
+    # The twist was lin (0, 0.08, 0) m/s, ang (0, 0, 0.3) rad/s in base axes: the tool's
+    # displacement and its rotation about base z over the play, from the oracle.
+    pose0 = fk.relative('panda_link0', 'panda_hand_tcp', dict(zip(PANDA_JOINTS, start)))
+    pose1 = fk.relative('panda_link0', 'panda_hand_tcp', dict(zip(PANDA_JOINTS, end)))
+    duration = last - first
+    moved = pose1[:3, 3] - pose0[:3, 3]
+    np.testing.assert_allclose(moved, [0.0, 0.08 * duration, 0.0], rtol=0, atol=0.01)
+    turned = pose1[:3, :3] @ pose0[:3, :3].T
+    angle = math.atan2(turned[1, 0], turned[0, 0])
+    assert angle == pytest.approx(0.3 * duration, abs=0.03)
+    # The posture's reference turns joint 1 by 0.6 rad from the start; the pose alone would
+    # leave it at 0.33 rad (urdf.json, the core's replay): the null space pulled it there.
+    assert start[0] == pytest.approx(0.0, abs=0.02)
+    assert end[0] == pytest.approx(0.6, abs=0.05), end
+    results = json.loads((out / 'urdf.json').read_text())['pose']
+    assert results['pose_alone_joint1_end'] < 0.45, results
+    assert results['max_position_error'] < 0.01 and results['max_orientation_error'] < 0.03
+    assert 'Pose with a posture below it (Panda' in (out / 'summary.md').read_text()
+
+
 def test_demo_plots_exist_and_are_not_trivial(demo_run):
     out, _ = demo_run
     for name in PLOTS:
@@ -384,7 +502,8 @@ def test_demo_help_and_bad_options(tmp_path):
     exe = str(executable_path('demo'))
     helped = subprocess.run([exe, '--help'], capture_output=True, text=True, timeout=60)
     assert helped.returncode == 0
-    for option in ('--duration', '--scenario', '--output', '--storage', '--no-plots'):
+    for option in ('--duration', '--scenario', '--output', '--storage', '--no-plots',
+                   '--no-limits', '--no-urdf'):
         assert option in helped.stdout
     bad = subprocess.run([exe, '--scenario', 'no_such_scenario', '--output',
                           str(tmp_path / 'x')], capture_output=True, text=True, timeout=60)
