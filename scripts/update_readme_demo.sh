@@ -12,7 +12,8 @@ out="$(mktemp -d)/run"
 python scripts/ros2run robotics2_ros demo --output "$out"
 mkdir -p docs/images
 cp "$out/plots/joint_velocity_commands.png" "$out/plots/singularity_margins.png" \
-   "$out/plots/rp_arm.png" "$out/plots/rp_hybrid.png" "$out/plots/joint_limits.png" docs/images/
+   "$out/plots/rp_arm.png" "$out/plots/rp_hybrid.png" "$out/plots/joint_limits.png" \
+   "$out/plots/urdf_arms.png" docs/images/
 python - "$out/summary.md" <<'PY'
 import re
 import sys
