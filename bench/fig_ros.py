@@ -32,8 +32,9 @@ ECHO, CONTROLLER = 'echo', 'controller'
 SINGLE = 'controller, executor single_threaded (what-if)'
 STACK3 = 'controller, 3-level stack'
 HYBRID = 'rp_hybrid_controller'
+PANDA = 'controller, Panda from its URDF (pose + posture)'
 NAMESPACES = {ECHO: '/bench_echo', CONTROLLER: '/bench_ctl', SINGLE: '/bench_ctl_single',
-              STACK3: '/bench_ctl3', HYBRID: '/bench_hybrid'}
+              STACK3: '/bench_ctl3', HYBRID: '/bench_hybrid', PANDA: '/bench_panda'}
 #: A third level below the exercise's two: the angle of link 3, held (no desired velocity).
 STACK3_TASK = ('tool', 'orientation', 3)
 STACK3_PARAMS = {'tasks': '[ee, height, tool]', 'tool.type': 'orientation', 'tool.link': 3,
@@ -60,12 +61,12 @@ class Targets:
         self.driver = Driver(cycle)
         self.procs = {}
         labels = ([ECHO, CONTROLLER] + ([SINGLE] if what_if else []) + [STACK3]
-                  + ([HYBRID] if hybrid else []))
+                  + ([HYBRID] if hybrid else []) + [PANDA])
         stack3_answers, _ = controller_answers(cycle, extra_tasks=[STACK3_TASK])
         expected = {ECHO: cycle, CONTROLLER: fast_answers, SINGLE: fast_answers,
                     STACK3: stack3_answers}
         for label in labels:
-            if label != HYBRID:
+            if label not in (HYBRID, PANDA):
                 self.driver.add_target(label, NAMESPACES[label], expected[label],
                                        wants_desired=label != ECHO)
         self.procs[ECHO] = bench_script('echo_node.py', log_dir, namespace=NAMESPACES[ECHO])
@@ -86,6 +87,11 @@ class Targets:
             fig_hybrid.add_rp_target(self.driver, HYBRID, NAMESPACES[HYBRID], states,
                                      fig_hybrid.law_answers(states), wants_desired=True)
             self.procs[HYBRID] = fig_hybrid.hybrid_process(log_dir, NAMESPACES[HYBRID])
+        import urdf_target
+        panda_cycle = urdf_target.panda_cycle()
+        urdf_target.add_panda_target(self.driver, PANDA, NAMESPACES[PANDA], panda_cycle,
+                                     urdf_target.panda_answers(panda_cycle))
+        self.procs[PANDA] = urdf_target.panda_process(log_dir, NAMESPACES[PANDA])
         self.labels = labels
 
     def start(self):
@@ -220,6 +226,13 @@ def latency(targets, quick=False):
         f"(closed_form_ik; it answers {100 * targets.fast_share:.0f} % of the cycle's "
         'configurations itself).',
     ]
+    fig.notes.append(
+        f'The {PANDA} row (issue 17): the installed controller with arm_model urdf on the '
+        'Panda of example-robot-data (tip panda_hand_tcp; bench/urdf_target.py), a pose task '
+        'with a posture below it, the URDF limits; sent a cycle of 2000 configurations of 7 '
+        'joints and a twist at 50 Hz, each answer matched by value to the core law. Target: '
+        f"p50 within {P50_TARGET:g}x the echo's (the echo answers 3 positions, the Panda 7 "
+        'velocities: the same message sizes within a few bytes).')
     if HYBRID in targets.labels:
         fig.notes.append(
             f'The {HYBRID} row: the installed node (config/rp_hybrid_controller.yaml, its '
@@ -239,7 +252,7 @@ def sustained(targets, quick=False):
     """Figure 4; ``targets`` is a started ``Targets``."""
     # The 3-level stack and the RP controller are latency targets (figure 3); their rate
     # sweeps would add minutes.
-    labels = [label for label in targets.labels if label not in (STACK3, HYBRID)]
+    labels = [label for label in targets.labels if label not in (STACK3, HYBRID, PANDA)]
     start = time.monotonic()
     seconds, repetitions = (2.0, 1) if quick else (2.0, 2)
     rates = SUSTAINED_RATES_HZ[:5] if quick else SUSTAINED_RATES_HZ

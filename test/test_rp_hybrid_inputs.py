@@ -338,7 +338,13 @@ def test_in_the_loop_a_stale_input_halts_the_arm_where_it_is_and_releases_the_fo
             time.sleep(0.02)
 
     publish_for(2.0, pubs)
+    # On a loaded machine the probe's joint_states reader may match late: slide on until 50
+    # states have come in.
+    deadline = time.monotonic() + 20.0
+    while time.monotonic() < deadline and len(probe.received('joint_states')) < 50:
+        publish_for(0.1, pubs)
     sliding = [line(m.position, m.velocity)[1] for m in probe.received('joint_states')[-50:]]
+    assert len(sliding) == 50, f'{len(sliding)} joint_states in 22 s'
     assert min(sliding) > 0.5 * V_D, 'the arm did not slide up the line'
     before = len(samples(probe))
     deadline = time.monotonic() + 20.0

@@ -35,7 +35,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
-from std_msgs.msg import Float64MultiArray, String, UInt8MultiArray
+from std_msgs.msg import Float64, Float64MultiArray, String, UInt8MultiArray
 from std_srvs.srv import Trigger
 
 from robotics2_ros.tools import limits_demo, urdf_demo
@@ -122,7 +122,16 @@ class DemoNode(Node):
                                  lambda m: setattr(self, 'commands', list(m.data)), 10)
         self.create_subscription(Float64MultiArray, f'{NS_RP}/constraint_state',
                                  lambda m: setattr(self, 'constraint', list(m.data)), 10)
+        #: When the RP player's first reference came: its profile's time 0 [monotonic s].
+        self.rp_started = None
+        self.create_subscription(Float64, f'{NS_RP}/contact_force_desired',
+                                 self._on_rp_reference, 10)
         self.reset_client = self.create_client(Trigger, f'{NS_3R}/arm_simulator/reset')
+
+
+    def _on_rp_reference(self, _msg):
+        if self.rp_started is None:
+            self.rp_started = time.monotonic()
 
 
 class Demo:
@@ -132,6 +141,7 @@ class Demo:
         self.options = options
         self.output = Path(options.output).resolve() if options.output else None
         self.methods = [m.strip() for m in options.methods.split(',') if m.strip()]
+        self.rp_duration = None  # s, the RP profile's length (None: no RP part)
         self.procs = []
         self.t0 = time.monotonic()
         self.segment = 'starting'
@@ -308,6 +318,8 @@ class Demo:
             # Plays until the demo stops it (its last segment is held), zeros on Ctrl-C.
             self._start('scenario', self.options.scenario, '--part', part, '--duration',
                         '86400', tag=f'scenario_{part}')
+        self.rp_duration = max((scenario.parts[part].duration for part in rp_parts),
+                               default=None)
         self._wait(lambda: all(self._recorder_has(t) for t in wanted), 30.0,
                    'the recorder to subscribe to every topic of the suite')
         self._wait(self.node.player.ready, 30.0, 'the 3R nodes to subscribe to the player')
@@ -341,9 +353,10 @@ class Demo:
             self._urdf()
 
     def _stop_namespace(self, prefix):
-        """Stop the processes under ``prefix`` on purpose (their part is done)."""
+        """Stop the processes under ``prefix`` (or labelled so) on purpose: their part is done."""
         for proc in self.procs:
-            if proc.label.startswith(f'{prefix}/') and proc not in self.stopped:
+            inside = proc.label == prefix or proc.label.startswith(f'{prefix}/')
+            if inside and proc not in self.stopped:
                 proc.stop()
                 self.stopped.append(proc)
 
@@ -387,6 +400,15 @@ class Demo:
         self.node.player.publish_zeros()
         self._stop_namespace(NS_3R)
         self._stop_namespace(limits_demo.NS_LIMITS)
+        # The RP part too, once its profile has played: its force is graded on its last
+        # plateau, which ten more loops on two cores would starve (7 mN off 7.5 N seen in CI).
+        if self.rp_duration is not None:
+            node = self.node
+            self._wait(lambda: node.rp_started is not None
+                       and time.monotonic() > node.rp_started + self.rp_duration + 0.5,
+                       self.rp_duration + 30.0, 'the RP profile to play out')
+            self._stop_namespace('/scenario')
+            self._stop_namespace(NS_RP)
         try:
             specs = urdf_demo.processes()
         except FileNotFoundError as err:
