@@ -345,8 +345,10 @@ def _make_solver(settings: ControlSettings, stack: TaskStack):
     if settings.method == 'task_priority_alpha' and (len(dims) != 2 or dims[1] != 1):
         raise ValueError(f'method task_priority_alpha needs two levels with a 1-D secondary '
                          f'task; the stack has levels of size {list(dims)}')
-    if settings.method == 'task_priority' and len(dims) != 2:
-        # Eq. (4) is the two-level case of the recursive formula: any depth takes that.
+    if settings.method == 'task_priority' and (dims != (2, 1) or stack.arm.num_joints != 3):
+        # Eq. (4) is the two-level case of the recursive formula: any depth, and any other
+        # shape (a URDF arm's pose and posture), takes that; the closed form below would only
+        # hand them to its SVD fallback.
         return RecursiveTaskPrioritySolver()
     if settings.method == 'robust':
         return robust_solver(threshold=settings.robust_threshold,

@@ -184,7 +184,7 @@ def load_chain(xml: str, base_link: str = '', tip_link: str = '') -> UrdfChain:
 
 
 def _default_tip(base: str, children: dict) -> str:
-    """The end of the only movable chain below ``base`` (``UrdfError`` where it branches)."""
+    """Return the end of the only movable chain below ``base`` (``UrdfError`` if it branches)."""
     def movable_below(joint) -> bool:
         return joint.type in MOVABLE or any(movable_below(j) for j in children[joint.child])
     link = base

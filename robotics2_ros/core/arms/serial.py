@@ -58,6 +58,7 @@ class SerialArm:
         self.base_link = base_link
         self.links = tuple(links)
         self.joint_names = tuple(model.names[i] for i in range(1, model.njoints))
+        self._shape = (model.nv,)
         joints = [model.joints[i] for i in range(1, model.njoints)]
         if model.nv != len(joints) or any(j.nv != 1 for j in joints):
             raise ValueError('every controlled joint must have one degree of freedom')
@@ -66,12 +67,25 @@ class SerialArm:
         idx = np.array([j.idx_q for j in joints])
         self._plain_q = idx[~self.continuous]
         self._cos_q = idx[self.continuous]
+        # Pinocchio's configuration is q itself when every joint is one coordinate, in order.
+        self._q_is_config = bool(not self.continuous.any()
+                                 and np.array_equal(idx, np.arange(len(joints))))
         self._frames = {}
         for link in (base_link,) + self.links:
             if not model.existFrame(link, pin.BODY):
                 raise ValueError(f'link {link!r} is not a link of the model')
             # BODY: a URDF may name a link and a joint alike, and both become frames.
             self._frames[link] = model.getFrameId(link, pin.BODY)
+        # A base on the universe joint (what load_chain builds: every joint above it locked)
+        # has a constant placement, so Jacobians need no forward kinematics of the base:
+        # (6, 6) blockdiag(R^T, R^T) rotates them into base axes (None: R is the identity).
+        base_frame = model.frames[self._frames[base_link]]
+        self._fixed_base = base_frame.parentJoint == 0
+        rotation_t = np.asarray(base_frame.placement.rotation).T
+        self._base_rotation6 = None
+        if self._fixed_base and not np.array_equal(rotation_t, np.eye(3)):
+            self._base_rotation6 = np.zeros((6, 6))
+            self._base_rotation6[:3, :3] = self._base_rotation6[3:, 3:] = rotation_t
 
     @property
     def num_joints(self) -> int:
@@ -81,15 +95,20 @@ class SerialArm:
     def check_configuration(self, q: Sequence[float]) -> np.ndarray:
         """Return q as a float array of shape (n,), or raise ValueError if wrong or non-finite."""
         q = np.asarray(q, dtype=float)
-        if q.shape != (self.num_joints,):
+        if q.shape != self._shape:
             raise ValueError(
                 f'configuration has shape {q.shape}, expected ({self.num_joints},)')
-        if not np.all(np.isfinite(q)):
+        if not np.isfinite(q).all():
             raise ValueError(f'configuration {q.tolist()} is not finite')
         return q
 
     def pinocchio_configuration(self, q: np.ndarray) -> np.ndarray:
-        """Pinocchio's configuration vector (nq,) for joint positions q (n,)."""
+        """Pinocchio's configuration vector (nq,) for joint positions q (n,).
+
+        Where every joint is one coordinate, in order, that is q itself (not a copy).
+        """
+        if self._q_is_config:
+            return q
         config = np.empty(self.model.nq)
         config[self._plain_q] = q[~self.continuous]
         angles = q[self.continuous]
@@ -130,6 +149,34 @@ class SerialArm:
                 jac = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
                 jacs[link] = np.vstack((base_rotation_t @ jac[:3], base_rotation_t @ jac[3:]))
         return LinkKinematics(positions, rotations, jacs)
+
+    def link_jacobians(self, q: np.ndarray, links: Sequence[str],
+                       checked: bool = False) -> list:
+        """Jacobians (6, n) of ``links`` at q, in base axes (as ``kinematics``), nothing else.
+
+        The control loop's call: one ``computeJointJacobians`` and one ``getFrameJacobian``
+        per link (which places that frame itself), without the poses of ``kinematics``.
+
+        Raises:
+            ValueError: as ``kinematics``.
+
+        """
+        if not self._fixed_base:  # a base that moves with the joints: the general path
+            kin = self.kinematics(q, links, checked)
+            return [kin.jacobians[link] for link in links]
+        if not checked:
+            q = self.check_configuration(q)
+        model, data = self.model, self.data
+        pin.computeJointJacobians(model, data, self.pinocchio_configuration(q))
+        rotate = self._base_rotation6
+        jacs = []
+        for link in links:
+            frame = self._frames.get(link)
+            if frame is None:
+                raise ValueError(f'link {link!r} is not on the chain {list(self.links)}')
+            jac = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
+            jacs.append(jac if rotate is None else rotate.dot(jac))
+        return jacs
 
 
 def rotation_vector(rotation: np.ndarray) -> np.ndarray:

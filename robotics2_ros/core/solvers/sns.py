@@ -74,8 +74,8 @@ import math
 import numpy as np
 
 from robotics2_ros.core.solvers.velocity_ik import (
-    _as_problem, _identity, _min_singular, DEFAULT_RANK_TOLERANCE, GRAM_CONDITION_FLOOR,
-    VelocitySolution, VelocitySolver)
+    _as_problem, _identity, _IDENTITIES, _min_singular, DEFAULT_RANK_TOLERANCE,
+    GRAM_CONDITION_FLOOR, symmetric_eigen, VelocitySolution, VelocitySolver)
 
 #: Relative slack [-] on the box in feasibility tests (times 1 + the largest finite |bound|):
 #: the solver's points are inside the box up to this, and the command is clipped by at most it.
@@ -142,6 +142,17 @@ def _factor(projected, tol, with_drop=True):
             pinv = projected.T.dot(np.array(((c, -b), (-b, a))) / det)
             s = np.sqrt(np.array((largest, det / largest)))
             return pinv, pinv.dot(projected) if with_drop else None, 2, s
+    elif rows <= cols:
+        # A pose task's six rows: the Gram form with one symmetric eigendecomposition, as
+        # ``velocity_ik`` takes it, while the conditioning allows.
+        decomposed = symmetric_eigen(projected.dot(projected.T))
+        if decomposed is not None:
+            eig, vecs = decomposed
+            low, high = float(eig[0]), float(eig[-1])
+            if low > GRAM_CONDITION_FLOOR * high and low > tol * tol:
+                pinv = projected.T.dot((vecs / eig).dot(vecs.T))
+                s = np.sqrt(eig[::-1])
+                return pinv, pinv.dot(projected) if with_drop else None, rows, s
     try:
         u, s, vt = np.linalg.svd(projected, full_matrices=False)
     except np.linalg.LinAlgError:
@@ -156,7 +167,21 @@ def _factor(projected, tol, with_drop=True):
 
 
 def _decompose(jac, projector, tol, with_drop=True):
-    """``_factor`` of M = J_k P for one level."""
+    """``_factor`` of M = J_k P for one level.
+
+    A level whose Jacobian is ``velocity_ik.identity_jacobian(n)`` (a posture) has M = P, an
+    orthogonal projector (the levels above, less the saturated joints' directions): its own
+    pseudoinverse and row-space projector, of rank trace P and singular values 1 and 0; no
+    decomposition.
+    """
+    if jac is _IDENTITIES.get(jac.shape[1]):
+        rank = round(float(projector.trace()))
+        s = np.zeros(jac.shape[0])
+        s[:rank] = 1.0
+        if rank <= 0:
+            zeros = np.zeros_like(projector)
+            return zeros, zeros if with_drop else None, 0, s
+        return projector, projector if with_drop else None, rank, s
     return _factor(jac.dot(projector), tol, with_drop)
 
 

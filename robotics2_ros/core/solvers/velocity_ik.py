@@ -273,16 +273,26 @@ class RecursiveTaskPrioritySolver(VelocitySolver):
             jacs, vels, n = jacobians, velocities, jacobians[0].shape[1]
         else:
             jacs, vels, n = _as_problem(jacobians, velocities)
-        qdot = np.zeros(n)
+        qdot = None  # zero before the first level, without building it
         projector = None  # the identity before the first level, without building it
+        identity = _IDENTITIES.get(n)  # a posture's Jacobian, when it is this very array
+        free = n  # rank of the projector: the freedom the levels above left
         count = len(jacs)
         contributions, sigmas, dampings = [], [], []
         singular = False
         for level, (jac, vel) in enumerate(zip(jacs, vels)):
-            # ndarray.dot, not @: for these tiny matrices it is several times cheaper.
-            projected = jac if projector is None else jac.dot(projector)
             schedule = self.primary_damping if level == 0 else self.damping
-            proj_pinv, sigma, exact = _level_pseudoinverse(projected, self.rank_tolerance)
+            on_projector = jac is identity
+            if on_projector:
+                # J_k = I: M = P_{k-1}, an orthogonal projector, and M# = M; no decomposition.
+                proj_pinv, sigma = _projector_level(projector, n, free)
+                projected = proj_pinv
+                residual = vel if qdot is None else vel - qdot
+            else:
+                # ndarray.dot, not @: for these tiny matrices it is several times cheaper.
+                projected = jac if projector is None else jac.dot(projector)
+                proj_pinv, sigma, rank = _level_pseudoinverse(projected, self.rank_tolerance)
+                residual = vel if qdot is None else vel - jac.dot(qdot)
             lam = 0.0
             if schedule is None:
                 singular |= sigma <= self.rank_tolerance
@@ -290,18 +300,29 @@ class RecursiveTaskPrioritySolver(VelocitySolver):
             else:
                 lam = schedule.damping(sigma)
                 singular |= lam > 0.0
-                damped = proj_pinv if lam == 0.0 else damped_pseudoinverse(projected, lam)[0]
-            step = damped.dot(vel - jac.dot(qdot)) if level else damped.dot(vel)
+                if lam == 0.0:
+                    damped = proj_pinv
+                elif on_projector:
+                    # A projector's singular values are 1 and 0: the damped gains 1 / (1 + l^2)
+                    # and 0, i.e. M / (1 + l^2).
+                    damped = proj_pinv * (1.0 / (1.0 + lam * lam))
+                else:
+                    damped = damped_pseudoinverse(projected, lam)[0]
+            step = damped.dot(residual)
             contributions.append(step)
-            qdot = qdot + step
+            qdot = step if qdot is None else qdot + step
             sigmas.append(sigma)
             dampings.append(lam)
             if level + 1 < count:
+                if on_projector:  # M# M = M: nothing is left for the levels below
+                    projector, free = np.zeros((n, n)), 0
+                    continue
                 # Null space of levels 1..k inside that of 1..k-1: P_k = P_{k-1} - M# M with
                 # M = J_k P_{k-1}, whose rows lie in range(P_{k-1}); the undamped M# is the
                 # one that spans M's row space, whatever the damping of the step.
                 drop = proj_pinv.dot(projected)
                 projector = (_identity(n) - drop) if projector is None else projector - drop
+                free -= rank
         scales = (1.0,) * count
         if self.max_joint_speed is not None:
             qdot, scales = scale_lowest_priority_first(contributions, self.max_joint_speed)
@@ -321,18 +342,78 @@ def _identity(n: int) -> np.ndarray:
     return eye
 
 
+def identity_jacobian(n: int) -> np.ndarray:
+    """Return the (n, n) identity, read-only and shared: the Jacobian of a task on all joints.
+
+    ``RecursiveTaskPrioritySolver`` knows this very array (a posture task's Jacobian) and
+    solves its level without a decomposition: J_k P_{k-1} = P_{k-1} is an orthogonal
+    projector, its own pseudoinverse.  Any other array, ``np.eye(n)`` included, takes the
+    general path, with the same answer to rounding.
+    """
+    return _identity(n)
+
+
+def _projector_level(projector, n: int, free: int):
+    """Return (M#, sigma_min) for M = P, the orthogonal projector of the levels above.
+
+    M# = P (P symmetric and idempotent); its singular values are 1 (``free`` = rank P of
+    them: n minus the ranks the levels above kept) and 0, so sigma_min is 1 where the levels
+    above took nothing (P = I) and 0 otherwise.  Where no freedom is left, M# is exactly
+    zero, as the SVD's truncation makes it.
+    """
+    if projector is None:
+        return _identity(n), 1.0
+    if free <= 0:
+        return np.zeros((n, n)), 0.0
+    return projector, 1.0 if free >= n else 0.0
+
+
 #: Below this ratio sigma_min^2 / sigma_max^2, a level's pseudoinverse comes from an SVD: the
 #: Gram form loses about eps / ratio of relative accuracy, too much next to a singularity.
 GRAM_CONDITION_FLOOR = 1e-6
 
 
+#: eigenpy's (Eigen's) SelfAdjointEigenSolver and its success code, or None where eigenpy
+#: (installed with Pinocchio) is missing; looked up at the first use, not at import.
+_EIGEN_SOLVER = ()
+
+
+def symmetric_eigen(sym: np.ndarray):
+    """Eigenvalues (ascending, (m,)) and eigenvectors (columns, (m, m)) of a symmetric matrix.
+
+    Eigen's solver through eigenpy where it is installed (it comes with Pinocchio): for the
+    6x6 Gram matrix of a pose task it costs a third of ``numpy.linalg.eigh``, whose Python
+    wrapper alone (checks, error state, result tuple) outweighs LAPACK's work at this size.
+    Without eigenpy, ``numpy.linalg.eigh``.  Returns None where the iteration did not converge
+    (the caller then takes the SVD).
+    """
+    global _EIGEN_SOLVER
+    if _EIGEN_SOLVER == ():
+        try:
+            from eigenpy import ComputationInfo, SelfAdjointEigenSolver
+            _EIGEN_SOLVER = (SelfAdjointEigenSolver, ComputationInfo.Success)
+        except ImportError:
+            _EIGEN_SOLVER = None
+    if _EIGEN_SOLVER is None:
+        try:
+            return np.linalg.eigh(sym)
+        except np.linalg.LinAlgError:
+            return None
+    solver_type, success = _EIGEN_SOLVER
+    solver = solver_type(sym)
+    if solver.info() != success:
+        return None
+    return solver.eigenvalues(), solver.eigenvectors()
+
+
 def _level_pseudoinverse(mat: np.ndarray, tol: float):
-    """Return (M#, sigma_min, gram) for one level's (m, n) matrix M.
+    """Return (M#, sigma_min, rank) for one level's (m, n) matrix M.
 
     Well-conditioned levels (the common case) take M# = M^T (M M^T)^-1 with the small Gram
     matrix inverted in closed form for m <= 2: several times cheaper than an SVD for the
     exercise's sizes.  Anything else (m > n, nearly or exactly singular) goes through the SVD
-    with singular values <= ``tol`` truncated, as ``pseudoinverse`` does.
+    with singular values <= ``tol`` truncated, as ``pseudoinverse`` does.  ``rank`` is the
+    number of singular values M# inverts (m on the Gram path).
     """
     rows, cols = mat.shape
     if rows <= cols:
@@ -340,9 +421,9 @@ def _level_pseudoinverse(mat: np.ndarray, tol: float):
         if rows == 1:
             g = float(gram[0, 0])
             if g > tol * tol:
-                return mat.T / g, math.sqrt(g), True
+                return mat.T / g, math.sqrt(g), 1
             # The one singular value is sqrt(g) <= tol: truncated, as the SVD would.
-            return np.zeros((cols, 1)), math.sqrt(g), True
+            return np.zeros((cols, 1)), math.sqrt(g), 0
         elif rows == 2:
             a, b, c = float(gram[0, 0]), float(gram[0, 1]), float(gram[1, 1])
             half_gap = math.hypot(0.5 * (a - c), b)
@@ -352,13 +433,17 @@ def _level_pseudoinverse(mat: np.ndarray, tol: float):
             # absolute rank tolerance (a level left no freedom is rounding, ~1e-16, both ways).
             if det > GRAM_CONDITION_FLOOR * largest * largest and det > tol * tol * largest > 0:
                 inverse = np.array(((c, -b), (-b, a))) / det
-                return mat.T.dot(inverse), math.sqrt(det / largest), True
+                return mat.T.dot(inverse), math.sqrt(det / largest), 2
         else:
-            eig = np.linalg.eigvalsh(gram)
-            if eig[0] > GRAM_CONDITION_FLOOR * eig[-1] and eig[0] > tol * tol:
-                return mat.T.dot(np.linalg.inv(gram)), math.sqrt(eig[0]), True
+            # One eigendecomposition gives both sigma_min and the inverse (V / w) V^T.
+            decomposed = symmetric_eigen(gram)
+            if decomposed is not None:
+                eig, vecs = decomposed
+                low, high = float(eig[0]), float(eig[-1])
+                if low > GRAM_CONDITION_FLOOR * high and low > tol * tol:
+                    return mat.T.dot((vecs / eig).dot(vecs.T)), math.sqrt(low), rows
     inv, s = pseudoinverse(mat, tol)
-    return inv, _min_singular(s, rows), False
+    return inv, _min_singular(s, rows), int(np.count_nonzero(s > tol))
 
 
 def robust_solver(threshold: float = 0.1, max_damping: float = 0.1,

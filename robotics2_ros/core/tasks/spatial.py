@@ -26,6 +26,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from robotics2_ros.core.arms.serial import rotation_vector, SerialArm
+from robotics2_ros.core.solvers.velocity_ik import identity_jacobian
 
 #: Task types of a serial arm, by the name users write in parameters.
 SPATIAL_TASK_TYPES = ('pose', 'position', 'orientation', 'position_x', 'position_y',
@@ -83,7 +84,7 @@ class LinkTask:
         return full[_ROWS[self.type]]
 
     def error(self, position, rotation, ref_position, ref_rotation) -> np.ndarray:
-        """Reference minus actual, base axes: position difference, rotation vector of R_ref R^T."""
+        """Return reference minus actual in base axes: position, rotation vector of R_ref R^T."""
         full = np.concatenate((np.asarray(ref_position, float) - position,
                                rotation_vector(np.asarray(ref_rotation, float) @ rotation.T)))
         return full[_ROWS[self.type]]
@@ -113,6 +114,8 @@ class PostureTask:
                              'finite')
         if not (np.isfinite(self.gain) and self.gain >= 0.0):
             raise ValueError(f'{self.name}.gain = {self.gain!r} must be finite and >= 0')
+        # Not a field: the array velocity() subtracts from, built once.
+        object.__setattr__(self, '_reference', np.array(self.reference, dtype=float))
 
     @property
     def dim(self) -> int:
@@ -125,8 +128,8 @@ class PostureTask:
         return tuple(self.joint_names)
 
     def velocity(self, q: np.ndarray) -> np.ndarray:
-        """The posture's own task velocity [rad/s or m/s]: gain (reference - q)."""
-        return self.gain * (np.asarray(self.reference) - q)
+        """Return the posture's own task velocity [rad/s or m/s]: gain (reference - q)."""
+        return self.gain * (self._reference - q)
 
 
 def make_spatial_task(arm: SerialArm, name: str, task_type: str, link: Optional[str] = None,
@@ -163,16 +166,17 @@ class SpatialTaskStack:
         self.dims = tuple(t.dim for t in self.tasks)
         self.labels = tuple(f'{t.name}.{c}' for t in self.tasks for c in t.labels)
         self.links = tuple(dict.fromkeys(t.link for t in self.tasks if t.link is not None))
-        self._identity = np.eye(arm.num_joints)
+        # The shared identity: the recursive solver takes a posture level without an SVD.
+        self._identity = identity_jacobian(arm.num_joints)
 
     def kinematics(self, q: np.ndarray, checked: bool = False, jacobians: bool = True):
-        """The arm's ``LinkKinematics`` of every task link at q."""
+        """Return the arm's ``LinkKinematics`` of every task link at q."""
         return self.arm.kinematics(q, self.links, checked, jacobians)
 
     def jacobians(self, q: np.ndarray, checked: bool = False) -> list:
         """Task Jacobians (dim, n), one per task, in base axes."""
-        kin = self.kinematics(q, checked)
-        return [self._identity if t.link is None else t.jacobian(kin.jacobians[t.link])
+        by_link = dict(zip(self.links, self.arm.link_jacobians(q, self.links, checked)))
+        return [self._identity if t.link is None else t.jacobian(by_link[t.link])
                 for t in self.tasks]
 
     def values(self, q: np.ndarray) -> list:
