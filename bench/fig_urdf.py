@@ -16,18 +16,21 @@ ratios.  Nothing is asserted: a missed target is a row that says **missed**.
   - the baseline, a numpy transcription: Pinocchio's frame Jacobian, ``numpy.linalg.pinv``,
     the posture in the null space (``numpy_pose_posture``);
   - Pinocchio's Jacobians alone (``computeJointJacobians`` + ``getFrameJacobian``);
-  - ours: ``SpatialTaskStack.jacobians`` alone; the core solve (``stack.jacobians`` +
-    ``RecursiveTaskPrioritySolver.solve``, the public calls with their input checks); the
-    control law ``TaskPriorityControlLaw.compute`` with ``method: task_priority`` (no joint
-    limits) and with ``method: sns`` under the URDF's limits (``ControlSettings.joint_limits``
-    from the chain); the core SNS (``JointLimitSet.box`` + ``SaturationInNullSpaceSolver``);
+  - ours: ``SpatialTaskStack.jacobians`` alone (the configuration checked); the core solve
+    (``stack.jacobians`` + ``RecursiveTaskPrioritySolver.solve(..., checked=True)``, as the law
+    calls them); the control law ``TaskPriorityControlLaw.compute`` with ``method:
+    task_priority`` (no joint limits: the symmetric 2 rad/s box), with it under the URDF's
+    limits (``ControlSettings.joint_limits`` from the chain, uniform saturation) and with
+    ``method: sns`` under them; the core SNS (``JointLimitSet.box`` + ``stack.jacobians`` +
+    ``SaturationInNullSpaceSolver.solve``);
   - pink 4.4.0: ``Configuration.update(q)``, ``FrameTask.set_target`` (the twist as the pose it
     reaches in one step ``DT``) and ``solve_ik`` with a ``FrameTask`` and a ``PostureTask``
     under ``ConfigurationLimit`` and ``VelocityLimit``, for every QP solver of qpsolvers that
     is installed (``PINK_SOLVERS``).
 
   Targets (issue 17): the core solve at least 5x faster than pink's fastest solver and at
-  least 2x faster than the numpy transcription; the SNS law at most 3x the plain law.
+  least 2x faster than the numpy transcription; the SNS law at most 3x the plain law (the
+  task_priority law without limits).  The law's own ratios are given beside, without target.
 * Figure 12, cost against the joint count: the same problem (unscaled twists) on the UR5
   (6 joints, tip ``tool0``), the Panda (7) and generated serial chains (``chain_urdf``) of
   ``GROWTH_JOINTS`` joints, for ours (core, law, SNS law), the numpy transcription and pink.
@@ -35,7 +38,7 @@ ratios.  Nothing is asserted: a missed target is a row that says **missed**.
 
 It prints the figures as Markdown (the format of ``results.md``), writes the same text to
 ``DIR/fig_urdf.md`` and the plot to ``DIR/fig_urdf.png`` (default DIR: ``output/bench`` in the
-checkout, which git ignores).  About 20 s in full, 8 s with ``--quick``, on the 2-core machine.
+checkout, which git ignores).  About 25 s in full, 8 s with ``--quick``, on the 2-core machine.
 """
 
 import argparse
@@ -246,6 +249,8 @@ def candidates_for(arm: Arm, problems: list, passes: int, names: dict) -> dict:
     solver = RecursiveTaskPrioritySolver()
     sns = SaturationInNullSpaceSolver()
     plain_law = TaskPriorityControlLaw(stack, ControlSettings(method='task_priority'))
+    limits_law = TaskPriorityControlLaw(stack, ControlSettings(method='task_priority',
+                                                               joint_limits=arm.chain.limits))
     sns_law = TaskPriorityControlLaw(stack, ControlSettings(method='sns',
                                                             joint_limits=arm.chain.limits))
     box = JointLimitSet(arm.chain.limits, ControlSettings().joint_velocity_limit)
@@ -275,12 +280,16 @@ def candidates_for(arm: Arm, problems: list, passes: int, names: dict) -> dict:
     def plain_law_one(p):
         return plain_law.compute(p.q, [p.twist, posture.velocity(p.q)], none)
 
+    def limits_law_one(p):
+        return limits_law.compute(p.q, [p.twist, posture.velocity(p.q)], none)
+
     def sns_law_one(p):
         return sns_law.compute(p.q, [p.twist, posture.velocity(p.q)], none)
 
     functions = {'numpy': numpy_one, 'pinocchio': pinocchio_one,
                  'jacobians': lambda p: stack.jacobians(p.q), 'core': core_one,
-                 'core_sns': core_sns_one, 'law': plain_law_one, 'law_sns': sns_law_one}
+                 'core_sns': core_sns_one, 'law': plain_law_one, 'law_limits': limits_law_one,
+                 'law_sns': sns_law_one}
     pink_problem = None
     loops = {}
     for key, label in names.items():
@@ -325,8 +334,9 @@ LABELS = {
     'numpy': 'baseline: numpy (Pinocchio Jacobian + pinv, posture in the null space)',
     'pinocchio': 'Pinocchio Jacobians alone (computeJointJacobians + getFrameJacobian)',
     'jacobians': 'ours: SpatialTaskStack.jacobians alone',
-    'core': 'ours: stack.jacobians + RecursiveTaskPrioritySolver.solve',
+    'core': 'ours: stack.jacobians + RecursiveTaskPrioritySolver.solve(checked=True)',
     'law': 'ours: TaskPriorityControlLaw.compute, task_priority',
+    'law_limits': "ours: TaskPriorityControlLaw.compute, task_priority under the URDF's limits",
     'law_sns': "ours: TaskPriorityControlLaw.compute, sns under the URDF's limits",
     'core_sns': 'ours: JointLimitSet.box + stack.jacobians + SaturationInNullSpaceSolver.solve',
 }
@@ -356,7 +366,7 @@ def panda_figure(quick=False):
         fig.seconds = time.monotonic() - start
         return fig
     arm = load_arm('Panda', PANDA[0].read_text(), PANDA[1])
-    count, passes, repeats = (32, 1, 5) if quick else (64, 2, 15)
+    count, passes, repeats = (32, 1, 5) if quick else (64, 2, 21)
     problems = arm_problems(arm, count, seed=17, scaled=True)
     solvers = pink_solvers()
     names = dict(LABELS)
@@ -389,7 +399,11 @@ def panda_figure(quick=False):
                                 law))
         fig.ratios.append(ratio(f"pink's fastest ({fastest}) / our SNS law (both under the "
                                 'limits)', pink[fastest], law_sns))
+    fig.ratios.append(ratio('SNS law / the task_priority law under the same limits (uniform '
+                            'saturation)', law_sns, measures[LABELS['law_limits']]))
     fig.ratios.append(ratio('core SNS / core solve', measures[LABELS['core_sns']], core))
+    fig.ratios.append(ratio("plain law / core solve (the law's checks, saturation, status)",
+                            law, core))
     fig.notes += panda_notes(arm, problems, measures, solvers, fastest)
     fig.notes.append('Ratios are median / median; "paired repeats" are the ratios within each '
                      f'interleaved repeat. {count} problems, {passes} pass(es) per repeat, '
@@ -518,7 +532,7 @@ def growth_figure(quick=False, plot_path=None, caption=''):
         fig.error = 'pink is not installed (pip install -r bench/requirements.txt)'
         fig.seconds = time.monotonic() - start
         return fig
-    count, passes, repeats = (12, 1, 3) if quick else (32, 1, 9)
+    count, passes, repeats = (12, 1, 3) if quick else (32, 1, 15)
     solvers = pink_solvers()
     arms = growth_arms()
     loops = {}

@@ -2,7 +2,7 @@
 """Run the whole benchmark suite and write bench/results.md.
 
     bash scripts/setup.sh && source scripts/env.sh
-    pip install -r bench/requirements.txt     # once: mujoco, py-spy
+    pip install -r bench/requirements.txt     # once: mujoco, py-spy, pin-pink, QP solvers
     python bench/run.py                       # about 5 minutes on a 2-core machine
 
 Options: ``--quick`` (about 2 minutes, shorter runs, for trying things out), ``--only 1,2``
@@ -25,7 +25,7 @@ import traceback
 from common import Figure, guarded, isolate_dds, machine_info, render
 
 BENCH = Path(__file__).resolve().parent
-FIGURES = (1, 2, 3, 4, 5, 6, 7, 8, 9, 10)
+FIGURES = (1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12)
 
 
 def parse_args(argv):
@@ -169,6 +169,17 @@ def main(argv=None):
         if 10 in options.only:
             figures.append(guarded(10, 'SNS against the plain recursive solve',
                                    fig_stack.sns_figure, options.quick))
+    if set(options.only) & {11, 12}:
+        import fig_urdf
+        if 11 in options.only:
+            figures.append(guarded(11, 'URDF arm (Panda): pose + posture against pink and numpy',
+                                   fig_urdf.panda_figure, options.quick))
+        if 12 in options.only:
+            caption = (f'median over interleaved repeats; git {machine["git"]}, '
+                       f'{machine["date"]}')
+            figures.append(guarded(12, 'URDF arms: cost against the joint count',
+                                   fig_urdf.growth_figure, options.quick,
+                                   BENCH / 'fig_urdf.png', caption))
     profile = []
     if set(options.only) & {3, 4, 5, 6, 7}:
         try:

@@ -284,3 +284,66 @@ def test_sns_with_the_identity_fast_path_equals_its_general_path_and_holds_the_b
             s = fast.task_scale[0]
             np.testing.assert_allclose(jacobians[0] @ fast.qdot, s * velocities[0], atol=1e-9)
     assert bound_somewhere > 5
+
+
+def test_box_least_squares_along_one_line_is_the_bounded_minimum_of_the_parabola():
+    # The free motion of a 7-joint arm below a pose task is one line; the closed form there
+    # against a bounded scalar minimisation over the interval found by bisection.
+    from scipy.optimize import minimize_scalar
+    from robotics2_ros.core.solvers.sns import _box_least_squares
+    rng = np.random.default_rng(21)
+    for _ in range(200):
+        n = 7
+        u = rng.normal(size=n)
+        u /= np.linalg.norm(u)
+        lo, hi = -rng.uniform(0.2, 2.0, n), rng.uniform(0.2, 2.0, n)
+        x = rng.uniform(lo, hi)
+        mat = rng.normal(size=(int(rng.integers(1, 8)), n))
+        target = rng.normal(size=mat.shape[0]) * 3.0
+
+        def feasible(t, x=x, u=u, lo=lo, hi=hi):
+            return bool(np.all(x + t * u >= lo - 1e-12) and np.all(x + t * u <= hi + 1e-12))
+
+        def cost(t, x=x, u=u, mat=mat, target=target):
+            return float(np.sum((mat @ (x + t * u) - target) ** 2))
+
+        ends = []
+        for sign in (1.0, -1.0):
+            inside, outside = 0.0, sign * 1e3
+            for _ in range(200):
+                mid = 0.5 * (inside + outside)
+                inside, outside = (mid, outside) if feasible(mid) else (inside, mid)
+            ends.append(inside)
+        best = minimize_scalar(cost, bounds=(ends[1], ends[0]), method='bounded',
+                               options={'xatol': 1e-12})
+        got = _box_least_squares(mat, target, x, u[:, None], lo, hi, 1e-9)
+        assert np.all(got >= lo - 1e-12) and np.all(got <= hi + 1e-12)
+        np.testing.assert_allclose(got, x + best.x * u, atol=1e-7)
+        # On the line: got - x is along u.
+        t = float((got - x) @ u)
+        np.testing.assert_allclose(got, x + t * u, atol=1e-12)
+
+
+def test_position_bounds_without_acceleration_limits_are_the_braking_formula_bit_for_bit():
+    # No joint with an acceleration limit (a URDF's <limit> has none): the bounds skip the
+    # braking term, and must equal the general formula, which a huge finite acceleration
+    # takes (its braking term 2 room / 1e308 vanishes against lifetime^2), bit for bit; and
+    # v = room / lifetime, the definition for a = inf.
+    from robotics2_ros.core.limits.position import PositionLimit
+    rng = np.random.default_rng(30)
+    lower, upper = -rng.uniform(0.5, 3.0, 7), rng.uniform(0.5, 3.0, 7)
+    lower[3], upper[3] = -math.inf, math.inf  # an unlimited joint among them
+    fast = PositionLimit(lower, upper, np.full(7, math.inf))
+    general = PositionLimit(lower, upper, np.full(7, 1e308))
+    for recover in (False, True):
+        fast.recover = general.recover = recover
+        for _ in range(200):
+            q = rng.uniform(np.maximum(lower, -5.0) - 0.5, np.minimum(upper, 5.0) + 0.5)
+            lifetime = float(rng.uniform(0.001, 0.5))
+            got, ref = fast.bounds(q, lifetime), general.bounds(q, lifetime)
+            assert np.array_equal(got[0], ref[0]) and np.array_equal(got[1], ref[1])
+            inside = (q > lower) & (q < upper)
+            np.testing.assert_allclose(got[1][inside], ((upper - q) / lifetime)[inside],
+                                       rtol=1e-15)
+            np.testing.assert_allclose(got[0][inside], ((lower - q) / lifetime)[inside],
+                                       rtol=1e-15)

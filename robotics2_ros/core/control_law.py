@@ -281,7 +281,7 @@ class TaskPriorityControlLaw:
             # (SNS solves inside the box: nothing to clip).
             if min(scales) < 1.0 and method != 'sns':
                 limit = self.settings.joint_velocity_limit
-                qdot = np.clip(qdot, -limit, limit)
+                qdot = np.minimum(np.maximum(qdot, -limit), limit)  # np.clip, without its wrapper
             status = SATURATED if min(scales) < 1.0 else OK
             return ControlCommand(qdot, tuple(velocities), tuple(scales), status, '',
                                   solution, tuple(jacobians))

@@ -39,6 +39,10 @@ class PositionLimit:
         self.max_acceleration = np.asarray(max_acceleration, dtype=float)
         self.limited = np.isfinite(self.min_position) & np.isfinite(self.max_position)
         self.recover = recover
+        # Constant per arm, built once (bounds runs on every command).
+        self._low = np.where(self.limited, self.min_position, 0.0)
+        self._high = np.where(self.limited, self.max_position, 0.0)
+        self._braking = bool(np.isfinite(self.max_acceleration).any())
 
     def bounds(self, q, lifetime: float):
         """Return (lower, upper) [rad/s] for positions ``q`` and a command held ``lifetime`` [s].
@@ -50,13 +54,18 @@ class PositionLimit:
         if not (math.isfinite(lifetime) and lifetime > 0.0):
             raise ValueError(f'command lifetime = {lifetime!r} must be finite and > 0 s')
         lim = self.limited
-        lo_pos = np.where(lim, self.min_position, 0.0)
-        hi_pos = np.where(lim, self.max_position, 0.0)
-        room_up, room_down = hi_pos - q, q - lo_pos
-        accel = self.max_acceleration
-        hi = np.where(room_up >= 0.0, safe_speed(room_up, lifetime, accel), room_up / lifetime)
-        lo = np.where(room_down >= 0.0, -safe_speed(room_down, lifetime, accel),
-                      -room_down / lifetime)
+        room_up, room_down = self._high - q, q - self._low
+        if self._braking:
+            accel = self.max_acceleration
+            up, down = safe_speed(room_up, lifetime, accel), safe_speed(room_down, lifetime, accel)
+        else:
+            # safe_speed without braking, bit for bit: its braking term is 0 for every joint,
+            # so the denominator is one number.
+            den = lifetime + math.sqrt(lifetime * lifetime + 0.0)
+            up = 2.0 * np.maximum(room_up, 0.0) / den
+            down = 2.0 * np.maximum(room_down, 0.0) / den
+        hi = np.where(room_up >= 0.0, up, room_up / lifetime)
+        lo = np.where(room_down >= 0.0, -down, -room_down / lifetime)
         past_max, past_min = room_up < 0.0, room_down < 0.0
         if self.recover:
             clash = lo > hi

@@ -253,6 +253,8 @@ def _box_least_squares(mat, target, x, basis, lo, hi, tol):
     motion at or below ``tol`` count as zero.
     """
     x = np.array(x, dtype=float)
+    if basis is not None and basis.shape[1] == 1:
+        return _line_least_squares(mat, target, x, basis[:, 0], lo, hi, tol)
     size = x.shape[0]
     lows, highs = lo.tolist(), hi.tolist()
     at = [0] * size  # -1 at lower, +1 at upper, 0 free
@@ -325,6 +327,38 @@ def _box_least_squares(mat, target, x, basis, lo, hi, tol):
     return x
 
 
+def _line_least_squares(mat, target, x, u, lo, hi, tol):
+    """``_box_least_squares`` where the free motion is one line x + t u (|u| = 1), exactly.
+
+    A 7-joint arm under a pose task leaves one such line to the levels below.  The objective
+    is a parabola in t: its minimum t = g.(target - mat x) / |g|^2 (g = mat u; t = 0 where
+    |g| <= tol) clipped to the interval the box leaves along u, which holds 0 (x is inside);
+    the joints whose bound ends the interval there are set on it, as the active-set method
+    sets the joints it stops at.  A joint whose |u_j|^2 is rounding (ROW_NOISE) does not move
+    with t and constrains nothing.
+    """
+    g = mat.dot(u)
+    gg = float(g.dot(g))
+    t = float(g.dot(target - mat.dot(x))) / gg if gg > tol * tol else 0.0
+    if t == 0.0:
+        return x
+    moving = u * u > ROW_NOISE
+    if not moving.any():
+        return x
+    rows = np.flatnonzero(moving)
+    step = u[rows]
+    bound = np.where(step * t > 0.0, hi[rows], lo[rows])
+    room = np.maximum((bound - x[rows]) / (step * math.copysign(1.0, t)), 0.0)
+    reach = float(room.min())
+    if abs(t) <= reach:
+        return x + t * u
+    t = math.copysign(reach, t)
+    x = x + t * u
+    stopped = rows[room == reach]
+    x[stopped] = bound[room == reach]
+    return x
+
+
 def _pinv(mat, tol):
     # The pseudoinverse alone (singular values at or below tol cut), the cheap forms first.
     rows, cols = mat.shape
@@ -342,7 +376,11 @@ def _pinv(mat, tol):
 
 
 def _range_basis(projector):
-    # Orthonormal basis of range(P) of an orthogonal projector (eigenvalues 0 or 1).
+    # Orthonormal basis of range(P) of an orthogonal projector (eigenvalues 0 or 1).  Of rank
+    # one (trace 1: a 7-joint arm under a pose task), P = u u^T: its largest column, scaled.
+    if round(float(projector.trace())) == 1:
+        joint = int(np.argmax(np.diagonal(projector)))
+        return projector[:, joint:joint + 1] / math.sqrt(float(projector[joint, joint]))
     values, vectors = np.linalg.eigh(projector)
     return vectors[:, values > 0.5]
 

@@ -521,7 +521,13 @@ def scale_to_limit(qdot: np.ndarray, limit, lower=None):
     The direction is kept.  Returns (scaled qdot, factor in [0, 1]).
     """
     if lower is None:
-        peak = float(np.max(np.abs(qdot) / limit)) if qdot.size else 0.0
+        if not qdot.size:
+            peak = 0.0
+        elif isinstance(limit, float):
+            # Dividing by one positive number keeps the order: the peak of |qdot| / limit.
+            peak = float(np.abs(qdot).max()) / limit
+        else:
+            peak = float(np.max(np.abs(qdot) / limit))
         if peak <= 1.0:
             return qdot, 1.0
         return qdot / peak, 1.0 / peak

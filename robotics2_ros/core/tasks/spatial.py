@@ -166,6 +166,9 @@ class SpatialTaskStack:
         self.dims = tuple(t.dim for t in self.tasks)
         self.labels = tuple(f'{t.name}.{c}' for t in self.tasks for c in t.labels)
         self.links = tuple(dict.fromkeys(t.link for t in self.tasks if t.link is not None))
+        # Per task: None (the identity) or (index into links, its rows of the link's Jacobian).
+        self._plan = tuple(None if t.link is None else (self.links.index(t.link), _ROWS[t.type])
+                           for t in self.tasks)
         # The shared identity: the recursive solver takes a posture level without an SVD.
         self._identity = identity_jacobian(arm.num_joints)
 
@@ -175,9 +178,9 @@ class SpatialTaskStack:
 
     def jacobians(self, q: np.ndarray, checked: bool = False) -> list:
         """Task Jacobians (dim, n), one per task, in base axes."""
-        by_link = dict(zip(self.links, self.arm.link_jacobians(q, self.links, checked)))
-        return [self._identity if t.link is None else t.jacobian(by_link[t.link])
-                for t in self.tasks]
+        link_jacobians = self.arm.link_jacobians(q, self.links, checked)
+        return [self._identity if step is None else link_jacobians[step[0]][step[1]]
+                for step in self._plan]
 
     def values(self, q: np.ndarray) -> list:
         """Task values, one array per task (see the module docstring for units)."""
