@@ -264,7 +264,8 @@ class TaskPriorityControlLaw:
             try:
                 lower, upper = self._box(q, velocity, step, state_age)
                 if method == 'sns':
-                    solution = self.solver.solve(jacobians, velocities, lower, upper)
+                    solution = self.solver.solve(jacobians, velocities, lower, upper,
+                                                 checked=True)
                 elif self._prechecked:
                     solution = self.solver.solve(jacobians, velocities, checked=True)
                 else:

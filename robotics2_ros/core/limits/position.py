@@ -43,6 +43,7 @@ class PositionLimit:
         self._low = np.where(self.limited, self.min_position, 0.0)
         self._high = np.where(self.limited, self.max_position, 0.0)
         self._braking = bool(np.isfinite(self.max_acceleration).any())
+        self._all_limited = bool(self.limited.all())
 
     def bounds(self, q, lifetime: float):
         """Return (lower, upper) [rad/s] for positions ``q`` and a command held ``lifetime`` [s].
@@ -76,4 +77,6 @@ class PositionLimit:
             lo = np.where(past_min, 0.0, lo)
             # Past max and too fast to brake before min: 0 is the only safe command left.
             lo = np.minimum(lo, hi)
+        if self._all_limited:
+            return lo, hi
         return np.where(lim, lo, -math.inf), np.where(lim, hi, math.inf)

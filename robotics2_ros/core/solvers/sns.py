@@ -402,7 +402,8 @@ class SaturationInNullSpaceSolver(VelocitySolver):
     def __init__(self, rank_tolerance: float = DEFAULT_RANK_TOLERANCE):
         self.rank_tolerance = rank_tolerance
 
-    def solve(self, jacobians, velocities, lower=None, upper=None) -> SaturationSolution:
+    def solve(self, jacobians, velocities, lower=None, upper=None,
+              checked: bool = False) -> SaturationSolution:
         """Joint velocities [rad/s] realising the tasks by priority within lower <= qdot <= upper.
 
         Args:
@@ -411,6 +412,10 @@ class SaturationInNullSpaceSolver(VelocitySolver):
             lower, upper: joint-velocity box, each (n,) (None: unbounded, giving the plain
                 recursive task-priority solution); infinite entries are allowed, and the box
                 need not contain 0.
+            checked: the Jacobians and velocities are known to be float arrays of matching
+                shapes and finite (the control law's: its Jacobians come from a checked
+                configuration, its task velocities are checked one by one), as
+                ``RecursiveTaskPrioritySolver.solve`` takes it; the box is checked anyway.
 
         Raises:
             ValueError: bounds of the wrong shape, NaN or crossed.
@@ -418,7 +423,10 @@ class SaturationInNullSpaceSolver(VelocitySolver):
                 (a defect of the solver, never clipped away silently).
 
         """
-        jacs, vels, n = _as_problem(jacobians, velocities)
+        if checked:
+            jacs, vels, n = jacobians, velocities, jacobians[0].shape[1]
+        else:
+            jacs, vels, n = _as_problem(jacobians, velocities)
         lo, hi = _check_box(lower, upper, n)
         # The largest finite |bound| sets the slack; inf - inf is NaN, which max() skips.
         peak = max((abs(v) for v in lo.tolist() + hi.tolist() if v - v == 0.0), default=0.0)

@@ -502,8 +502,11 @@ def largest_feasible_factor(base: np.ndarray, step: np.ndarray, lower, upper) ->
     ``base`` is assumed inside the box; joints where it is not constrain nothing more.
     """
     base, step = np.asarray(base, float), np.asarray(step, float)
-    lower = np.broadcast_to(np.asarray(lower, float), base.shape)
-    upper = np.broadcast_to(np.asarray(upper, float), base.shape)
+    lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+    if lower.shape != base.shape:  # a number, or one bound for every joint
+        lower = np.broadcast_to(lower, base.shape)
+    if upper.shape != base.shape:
+        upper = np.broadcast_to(upper, base.shape)
     factor = 1.0
     # Only a step that leaves the box within [0, 1] constrains the factor.
     over = (step > 0.0) & (base + step > upper)
