@@ -421,13 +421,15 @@ def panda_notes(arm, problems, measures, solvers, fastest):
     settings = ControlSettings(method='sns', joint_limits=arm.chain.limits)
     sns = TaskPriorityControlLaw(stack, settings)
     box = JointLimitSet(arm.chain.limits, settings.joint_velocity_limit)
-    worst, outside, scaled, binding = 0.0, 0, [], 0
+    worst, outside, scaled, binding, velocity_box = 0.0, 0, [], 0, 0
     for p in problems:
         desired = [p.twist, posture.velocity(p.q)]
         got = plain.compute(p.q, desired, [None, None]).solution.qdot
         worst = max(worst, float(np.linalg.norm(got - p.plain) / np.linalg.norm(p.plain)))
         command = sns.compute(p.q, desired, [None, None])
         lower, upper = box.box(p.q, settings.command_lifetime)
+        velocity_box += bool(np.array_equal(upper, arm.max_velocity)
+                             and np.array_equal(lower, -arm.max_velocity))
         outside += bool(np.any(command.qdot > upper + 1e-9) or np.any(command.qdot < lower - 1e-9))
         if np.any(np.abs(p.plain) > arm.max_velocity):
             binding += 1
@@ -439,6 +441,10 @@ def panda_notes(arm, problems, measures, solvers, fastest):
         f'leaves the box (by more than 1e-9 rad/s) in {outside}.',
         'Largest relative difference of our plain solution (before saturation) from the numpy '
         f'transcription: {worst:.1e}.',
+        f'The box of the URDF limits is the velocity limits alone in {velocity_box} of '
+        f'{len(problems)} problems (the position limits, over the {settings.command_lifetime:g} s '
+        "command lifetime, allow more); pink's ConfigurationLimit (gain 0.5 over one step "
+        f'of {DT:g} s) binds nowhere near.',
     ]
     if fastest:
         pink_problem = PinkProblem(arm)

@@ -74,18 +74,24 @@ def test_posture_in_the_null_space_equals_the_textbook_recursion(tasks):
     chain, stack = panda_stack(tasks)
     rng = np.random.default_rng(17)
     solver = RecursiveTaskPrioritySolver()
+    # A speed bound far above any answer here: nothing scaled, but the level loop runs.
+    looping = RecursiveTaskPrioritySolver(max_joint_speed=1e9)
     for _ in range(40):
         q = inside(chain, rng)
         jacobians = stack.jacobians(q)
         velocities = [rng.uniform(-0.3, 0.3, j.shape[0]) for j in jacobians[:-1]]
         velocities.append(stack.own_velocities(q)[-1])
         ref = textbook_task_priority(jacobians, velocities)
-        fast = solver.solve(jacobians, velocities)
-        slow = solver.solve(general(jacobians), velocities)
+        fast = solver.solve(jacobians, velocities)  # two levels in a line
+        looped = looping.solve(jacobians, velocities)  # the loop, its posture level P# = P
+        slow = solver.solve(general(jacobians), velocities)  # the loop, an SVD per level
         assert relative_error(fast.qdot, ref) < 1e-10
+        assert relative_error(looped.qdot, ref) < 1e-10
         assert relative_error(slow.qdot, ref) < 1e-10
-        for a, b in zip(fast.contributions, slow.contributions):
-            np.testing.assert_allclose(a, b, atol=1e-12)
+        for a, b, c in zip(fast.contributions, looped.contributions, slow.contributions):
+            np.testing.assert_allclose(a, c, atol=1e-12)
+            np.testing.assert_allclose(b, c, atol=1e-12)
+        assert looped.singular_values == fast.singular_values
         # The posture level's projected Jacobian is a projector of rank 7 - rank(above): its
         # smallest singular value is 0, as the SVD of the general path finds (to rounding).
         assert fast.singular_values[-1] == 0.0
@@ -136,9 +142,11 @@ def test_posture_under_a_pose_that_takes_all_six_joints_gets_nothing_as_the_text
         # The pose level alone (the textbook's relative rcond would invert the rounding left
         # in P = I - J# J = 0 if it were given the posture level too).
         ref = textbook_task_priority(jacobians[:1], velocities[:1])
-        assert relative_error(got.qdot, ref) < 1e-10
-        assert np.array_equal(got.contributions[1], np.zeros(6))
-        assert got.singular_values[1] == 0.0 and got.singular
+        looped = RecursiveTaskPrioritySolver(max_joint_speed=1e9).solve(jacobians, velocities)
+        for answer in (got, looped):
+            assert relative_error(answer.qdot, ref) < 1e-10
+            assert np.array_equal(answer.contributions[1], np.zeros(6))
+            assert answer.singular_values[1] == 0.0 and answer.singular
 
 
 def test_posture_below_a_rank_deficient_level_keeps_the_freedom_the_svd_leaves():
@@ -152,11 +160,14 @@ def test_posture_below_a_rank_deficient_level_keeps_the_freedom_the_svd_leaves()
         v1 = j1 @ rng.normal(size=7)  # reachable
         v2 = rng.normal(size=7)
         jacobians = [j1, identity_jacobian(7)]
-        got = solver.solve(jacobians, [v1, v2])
-        assert relative_error(got.qdot, textbook_task_priority(jacobians, [v1, v2])) < 1e-9
-        assert got.singular_values[1] == 0.0
-        # The posture's share lies in the null space of j1, of dimension 5.
-        np.testing.assert_allclose(j1 @ got.contributions[1], 0.0, atol=1e-10)
+        for answer in (solver.solve(jacobians, [v1, v2]),
+                       RecursiveTaskPrioritySolver(max_joint_speed=1e9).solve(jacobians,
+                                                                              [v1, v2])):
+            ref = textbook_task_priority(jacobians, [v1, v2])
+            assert relative_error(answer.qdot, ref) < 1e-9
+            assert answer.singular_values[1] == 0.0
+            # The posture's share lies in the null space of j1, of dimension 5.
+            np.testing.assert_allclose(j1 @ answer.contributions[1], 0.0, atol=1e-10)
 
 
 def test_damped_posture_level_equals_the_damped_svd_of_the_general_path():
@@ -347,3 +358,14 @@ def test_position_bounds_without_acceleration_limits_are_the_braking_formula_bit
                                        rtol=1e-15)
             np.testing.assert_allclose(got[0][inside], ((lower - q) / lifetime)[inside],
                                        rtol=1e-15)
+
+
+def test_posture_below_a_level_of_no_rank_takes_every_joint():
+    rng = np.random.default_rng(13)
+    jacobians = [np.zeros((3, 7)), identity_jacobian(7)]
+    velocities = [rng.normal(size=3), rng.normal(size=7)]
+    for solver in (RecursiveTaskPrioritySolver(),
+                   RecursiveTaskPrioritySolver(max_joint_speed=1e9)):
+        got = solver.solve(jacobians, velocities)
+        np.testing.assert_allclose(got.qdot, velocities[1], rtol=1e-15)
+        assert got.singular_values == (0.0, 1.0) and got.singular

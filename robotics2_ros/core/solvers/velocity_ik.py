@@ -273,9 +273,13 @@ class RecursiveTaskPrioritySolver(VelocitySolver):
             jacs, vels, n = jacobians, velocities, jacobians[0].shape[1]
         else:
             jacs, vels, n = _as_problem(jacobians, velocities)
+        identity = _IDENTITIES.get(n)  # a posture's Jacobian, when it is this very array
+        if (len(jacs) == 2 and jacs[1] is identity and jacs[0] is not identity
+                and self.damping is None and self.primary_damping is None
+                and self.max_joint_speed is None):
+            return self._task_and_posture(jacs[0], vels[0], vels[1], n)
         qdot = None  # zero before the first level, without building it
         projector = None  # the identity before the first level, without building it
-        identity = _IDENTITIES.get(n)  # a posture's Jacobian, when it is this very array
         free = n  # rank of the projector: the freedom the levels above left
         count = len(jacs)
         contributions, sigmas, dampings = [], [], []
@@ -328,6 +332,28 @@ class RecursiveTaskPrioritySolver(VelocitySolver):
             qdot, scales = scale_lowest_priority_first(contributions, self.max_joint_speed)
         return VelocitySolution(qdot, tuple(sigmas), tuple(dampings), singular, scales,
                                 tuple(contributions))
+
+    def _task_and_posture(self, jac, vel, posture, n):
+        """Return the loop's answer for [a task, a posture below it], undamped, in a line.
+
+        The commonest stack of a URDF arm (a link task, then the posture in its null space);
+        without the loop's bookkeeping its cost is the task level's pseudoinverse and four
+        products.  P1 r = r - J# (J r) (P1 = I - J# J is never built); P1# = P1, whose
+        smallest singular value is 0 where J takes any rank (1 where it takes none); where J
+        takes all n joints the posture gets exactly nothing, as the SVD's truncation gives.
+        """
+        tol = self.rank_tolerance
+        pinv, sigma, rank = _level_pseudoinverse(jac, tol)
+        primary = pinv.dot(vel)
+        residual = posture - primary
+        if rank >= n:
+            secondary, sigma2 = np.zeros(n), 0.0
+        else:
+            secondary = residual - pinv.dot(jac.dot(residual))
+            sigma2 = 0.0 if rank else 1.0
+        return VelocitySolution(primary + secondary, (sigma, sigma2), (0.0, 0.0),
+                                sigma <= tol or sigma2 <= tol, (1.0, 1.0),
+                                (primary, secondary))
 
 
 _IDENTITIES = {}
