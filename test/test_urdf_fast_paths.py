@@ -4,8 +4,8 @@
   (its projected Jacobian is the projector of the levels above, its own pseudoinverse): checked
   against the textbook recursion with ``numpy.linalg.pinv`` (``urdf_oracles``) and against the
   general path, which the same level takes when its identity is any other array.
-* Six-row levels take the Gram form with one symmetric eigendecomposition (Eigen through
-  eigenpy, or numpy without it): both against the textbook recursion.
+* Six-row levels take the Gram form (Eigen's eigenvalues and Cholesky through eigenpy, or
+  numpy's eigh without it): both against the textbook recursion.
 * ``SerialArm.link_jacobians`` (no poses, the base's constant placement) against the numpy
   forward kinematics of the URDF with central differences, for a base whose axes are not the
   world's.

@@ -75,7 +75,7 @@ import numpy as np
 
 from robotics2_ros.core.solvers.velocity_ik import (
     _as_problem, _identity, _IDENTITIES, _min_singular, DEFAULT_RANK_TOLERANCE,
-    GRAM_CONDITION_FLOOR, symmetric_eigen, VelocitySolution, VelocitySolver)
+    GRAM_CONDITION_FLOOR, gram_pseudoinverse, VelocitySolution, VelocitySolver)
 
 #: Relative slack [-] on the box in feasibility tests (times 1 + the largest finite |bound|):
 #: the solver's points are inside the box up to this, and the command is clipped by at most it.
@@ -143,16 +143,13 @@ def _factor(projected, tol, with_drop=True):
             s = np.sqrt(np.array((largest, det / largest)))
             return pinv, pinv.dot(projected) if with_drop else None, 2, s
     elif rows <= cols:
-        # A pose task's six rows: the Gram form with one symmetric eigendecomposition, as
-        # ``velocity_ik`` takes it, while the conditioning allows.
-        decomposed = symmetric_eigen(projected.dot(projected.T))
-        if decomposed is not None:
-            eig, vecs = decomposed
-            low, high = float(eig[0]), float(eig[-1])
-            if low > GRAM_CONDITION_FLOOR * high and low > tol * tol:
-                pinv = projected.T.dot((vecs / eig).dot(vecs.T))
-                s = np.sqrt(eig[::-1])
-                return pinv, pinv.dot(projected) if with_drop else None, rows, s
+        # A pose task's six rows: the Gram form, as ``velocity_ik`` takes it, while the
+        # conditioning allows; the singular values are the roots of the Gram's eigenvalues.
+        found = gram_pseudoinverse(projected, tol)
+        if found is not None:
+            pinv, eig = found
+            s = np.sqrt(eig[::-1])
+            return pinv, pinv.dot(projected) if with_drop else None, rows, s
     try:
         u, s, vt = np.linalg.svd(projected, full_matrices=False)
     except np.linalg.LinAlgError:

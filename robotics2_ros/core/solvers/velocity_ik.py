@@ -399,37 +399,51 @@ def _projector_level(projector, n: int, free: int):
 GRAM_CONDITION_FLOOR = 1e-6
 
 
-#: eigenpy's (Eigen's) SelfAdjointEigenSolver and its success code, or None where eigenpy
-#: (installed with Pinocchio) is missing; looked up at the first use, not at import.
+#: eigenpy's (Eigen's) SelfAdjointEigenSolver, its success code and option for eigenvalues
+#: only, and its Cholesky LLT; None where eigenpy (installed with Pinocchio) is missing.  Looked
+#: up at the first use, not at import.
 _EIGEN_SOLVER = ()
 
 
-def symmetric_eigen(sym: np.ndarray):
-    """Eigenvalues (ascending, (m,)) and eigenvectors (columns, (m, m)) of a symmetric matrix.
+def gram_pseudoinverse(mat: np.ndarray, tol: float):
+    """Return (M#, eigenvalues of M M^T ascending) for a well-conditioned (m, n) M, m <= n.
 
-    Eigen's solver through eigenpy where it is installed (it comes with Pinocchio): for the
-    6x6 Gram matrix of a pose task it costs a third of ``numpy.linalg.eigh``, whose Python
+    M# = M^T (M M^T)^-1, where the Gram matrix G = M M^T has its smallest eigenvalue above
+    ``GRAM_CONDITION_FLOOR`` times its largest and above tol^2; None otherwise (the caller then
+    takes the SVD: the Gram form loses eps / ratio of relative accuracy).  Through eigenpy
+    (Eigen) where it is installed: G's eigenvalues alone, then a Cholesky solve G X = M,
+    X^T = M#; for a pose task's 6x6 G that costs a third of ``numpy.linalg.eigh``, whose Python
     wrapper alone (checks, error state, result tuple) outweighs LAPACK's work at this size.
-    Without eigenpy, ``numpy.linalg.eigh``.  Returns None where the iteration did not converge
-    (the caller then takes the SVD).
+    Without eigenpy, ``numpy.linalg.eigh`` and M^T V diag(1/w) V^T.
     """
     global _EIGEN_SOLVER
     if _EIGEN_SOLVER == ():
         try:
-            from eigenpy import ComputationInfo, SelfAdjointEigenSolver
-            _EIGEN_SOLVER = (SelfAdjointEigenSolver, ComputationInfo.Success)
+            from eigenpy import ComputationInfo, DecompositionOptions, LLT, \
+                SelfAdjointEigenSolver
+            _EIGEN_SOLVER = (SelfAdjointEigenSolver, ComputationInfo.Success,
+                             DecompositionOptions.EigenvaluesOnly, LLT)
         except ImportError:
             _EIGEN_SOLVER = None
+    gram = mat.dot(mat.T)
     if _EIGEN_SOLVER is None:
         try:
-            return np.linalg.eigh(sym)
+            eig, vecs = np.linalg.eigh(gram)
         except np.linalg.LinAlgError:
             return None
-    solver_type, success = _EIGEN_SOLVER
-    solver = solver_type(sym)
-    if solver.info() != success:
+    else:
+        solver_type, success, values_only, cholesky = _EIGEN_SOLVER
+        solver = solver_type(gram, values_only)
+        if solver.info() != success:
+            return None
+        eig = solver.eigenvalues()
+    low, high = float(eig[0]), float(eig[-1])
+    if not (low > GRAM_CONDITION_FLOOR * high and low > tol * tol):
         return None
-    return solver.eigenvalues(), solver.eigenvectors()
+    if _EIGEN_SOLVER is None:
+        return mat.T.dot((vecs / eig).dot(vecs.T)), eig
+    # Positive definite with condition below 1e6 (just checked): the factorisation holds.
+    return cholesky(gram).solve(mat).T, eig
 
 
 def _level_pseudoinverse(mat: np.ndarray, tol: float):
@@ -443,14 +457,14 @@ def _level_pseudoinverse(mat: np.ndarray, tol: float):
     """
     rows, cols = mat.shape
     if rows <= cols:
-        gram = mat.dot(mat.T)
         if rows == 1:
-            g = float(gram[0, 0])
+            g = float(mat.dot(mat.T)[0, 0])
             if g > tol * tol:
                 return mat.T / g, math.sqrt(g), 1
             # The one singular value is sqrt(g) <= tol: truncated, as the SVD would.
             return np.zeros((cols, 1)), math.sqrt(g), 0
         elif rows == 2:
+            gram = mat.dot(mat.T)
             a, b, c = float(gram[0, 0]), float(gram[0, 1]), float(gram[1, 1])
             half_gap = math.hypot(0.5 * (a - c), b)
             largest = 0.5 * (a + c) + half_gap
@@ -461,13 +475,9 @@ def _level_pseudoinverse(mat: np.ndarray, tol: float):
                 inverse = np.array(((c, -b), (-b, a))) / det
                 return mat.T.dot(inverse), math.sqrt(det / largest), 2
         else:
-            # One eigendecomposition gives both sigma_min and the inverse (V / w) V^T.
-            decomposed = symmetric_eigen(gram)
-            if decomposed is not None:
-                eig, vecs = decomposed
-                low, high = float(eig[0]), float(eig[-1])
-                if low > GRAM_CONDITION_FLOOR * high and low > tol * tol:
-                    return mat.T.dot((vecs / eig).dot(vecs.T)), math.sqrt(low), rows
+            found = gram_pseudoinverse(mat, tol)
+            if found is not None:
+                return found[0], math.sqrt(float(found[1][0])), rows
     inv, s = pseudoinverse(mat, tol)
     return inv, _min_singular(s, rows), int(np.count_nonzero(s > tol))
 
