@@ -366,7 +366,7 @@ def panda_figure(quick=False):
         fig.seconds = time.monotonic() - start
         return fig
     arm = load_arm('Panda', PANDA[0].read_text(), PANDA[1])
-    count, passes, repeats = (32, 1, 5) if quick else (64, 2, 21)
+    count, passes, repeats = (32, 1, 5) if quick else (64, 3, 31)
     problems = arm_problems(arm, count, seed=17, scaled=True)
     solvers = pink_solvers()
     names = dict(LABELS)
@@ -538,7 +538,7 @@ def growth_figure(quick=False, plot_path=None, caption=''):
         fig.error = 'pink is not installed (pip install -r bench/requirements.txt)'
         fig.seconds = time.monotonic() - start
         return fig
-    count, passes, repeats = (12, 1, 3) if quick else (32, 1, 15)
+    count, passes, repeats = (12, 1, 3) if quick else (32, 1, 21)
     solvers = pink_solvers()
     arms = growth_arms()
     loops = {}
