@@ -598,8 +598,15 @@ def plot_growth(joints, medians, path, title=''):
            ylabel='us per answer (median)', yscale='log',
            title='Pose + posture: cost against the joint count')
     ax.set_xticks(joints)
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
+    low = min(min(us) for us in medians.values())
+    high = max(max(us) for us in medians.values())
+    ax.set_yticks([v * 10 ** e for e in range(0, 5) for v in (1, 1.5, 2, 3, 4, 5, 7)
+                   if low / 1.2 <= v * 10 ** e <= high * 1.2])
+    ax.yaxis.set_major_formatter(ScalarFormatter())
+    ax.yaxis.set_minor_formatter(NullFormatter())
     ax.grid(True, which='both', alpha=0.3)
-    ax.legend(fontsize=8, loc='best', framealpha=0.8)
+    ax.legend(fontsize=8, loc='center right', framealpha=0.8)
     fig.suptitle(title, fontsize=8)
     fig.savefig(path)
     return path
