@@ -37,7 +37,8 @@ ROSDEP_KEYS = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml',
 # pip only: rosbags has no rosdep key; Pinocchio's pip wheel `pin` is not the rosdep
 # `pinocchio` package (a ROS build of the C++ library); mcap and mcap_ros2 (PyPI mcap,
 # mcap-ros2-support: the mcap project's reader, a test oracle for the bags) have none either.
-NO_ROSDEP_KEY = {'rosbags', 'pinocchio', 'mcap', 'mcap_ros2'}
+# eigenpy is Pinocchio's numpy-Eigen binding, installed with pin (requirements.txt).
+NO_ROSDEP_KEY = {'rosbags', 'pinocchio', 'eigenpy', 'mcap', 'mcap_ros2'}
 # The tests' own helper modules (test/*.py imported by name).
 TEST_HELPERS = {p.stem for p in (REPO / 'test').glob('*.py')}
 
@@ -156,8 +157,10 @@ def test_no_module_under_core_imports_ros_or_another_layer():
 
 
 #: What the core may import besides the standard library: numpy, Pinocchio (the engine of
-#: the URDF arm model, core/arms/serial.py), and itself.
-CORE_THIRD_PARTY = {'numpy', 'pinocchio', 'robotics2_ros'}
+#: the URDF arm model, core/arms/serial.py), eigenpy (Pinocchio's binding of Eigen, installed
+#: with it: core/solvers/velocity_ik.py takes Eigen's small symmetric solvers where it is there,
+#: numpy where not), and itself.
+CORE_THIRD_PARTY = {'numpy', 'pinocchio', 'eigenpy', 'robotics2_ros'}
 #: Standard-library modules of file and text formats: a core module importing one reads or
 #: writes a format (a scenario file, URDF), which belongs to ros/ or tools/, not to the math.
 FORMAT_MODULES = {'yaml', 'json', 'xml', 'csv', 'pathlib', 'io', 'html', 'tomllib'}
