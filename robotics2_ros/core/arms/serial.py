@@ -21,6 +21,8 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
+from robotics2_ros.core.arms.configuration import checked_configuration
+
 
 @dataclass(frozen=True)
 class LinkKinematics:
@@ -58,7 +60,6 @@ class SerialArm:
         self.base_link = base_link
         self.links = tuple(links)
         self.joint_names = tuple(model.names[i] for i in range(1, model.njoints))
-        self._shape = (model.nv,)
         joints = [model.joints[i] for i in range(1, model.njoints)]
         if model.nv != len(joints) or any(j.nv != 1 for j in joints):
             raise ValueError('every controlled joint must have one degree of freedom')
@@ -94,13 +95,7 @@ class SerialArm:
 
     def check_configuration(self, q: Sequence[float]) -> np.ndarray:
         """Return q as a float array of shape (n,), or raise ValueError if wrong or non-finite."""
-        q = np.asarray(q, dtype=float)
-        if q.shape != self._shape:
-            raise ValueError(
-                f'configuration has shape {q.shape}, expected ({self.num_joints},)')
-        if not np.isfinite(q).all():
-            raise ValueError(f'configuration {q.tolist()} is not finite')
-        return q
+        return checked_configuration(q, self.num_joints)
 
     def pinocchio_configuration(self, q: np.ndarray) -> np.ndarray:
         """Pinocchio's configuration vector (nq,) for joint positions q (n,).
