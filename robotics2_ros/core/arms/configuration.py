@@ -13,6 +13,6 @@ def checked_configuration(q: Sequence[float], num_joints: int) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if q.shape != (num_joints,):
         raise ValueError(f'configuration has shape {q.shape}, expected ({num_joints},)')
-    if not np.all(np.isfinite(q)):
+    if not np.isfinite(q).all():  # the method: np.all's wrapper costs as much again
         raise ValueError(f'configuration {q.tolist()} is not finite')
     return q
