@@ -24,6 +24,11 @@ import pinocchio as pin
 from robotics2_ros.core.arms.configuration import checked_configuration
 
 
+#: Pinocchio's frame Jacobians at the frame's origin in the world's axes (the base's, up to
+#: its constant rotation: ``SerialArm._base_rotation6``).
+_IN_WORLD_AXES = pin.LOCAL_WORLD_ALIGNED
+
+
 @dataclass(frozen=True)
 class LinkKinematics:
     """One state's answers: pose and Jacobian of each link asked for, relative to the base.
@@ -72,6 +77,7 @@ class SerialArm:
         self._q_is_config = bool(not self.continuous.any()
                                  and np.array_equal(idx, np.arange(len(joints))))
         self._frames = {}
+        self._frame_lists = {}  # a tuple of links -> their frame ids (link_jacobians)
         for link in (base_link,) + self.links:
             if not model.existFrame(link, pin.BODY):
                 raise ValueError(f'link {link!r} is not a link of the model')
@@ -149,8 +155,9 @@ class SerialArm:
                        checked: bool = False) -> list:
         """Jacobians (6, n) of ``links`` at q, in base axes (as ``kinematics``), nothing else.
 
-        The control loop's call: one ``computeJointJacobians`` and one ``getFrameJacobian``
-        per link (which places that frame itself), without the poses of ``kinematics``.
+        The control loop's call: one ``computeFrameJacobian`` for one link, else one
+        ``computeJointJacobians`` and one ``getFrameJacobian`` per link (which places that
+        frame itself); none of the poses of ``kinematics``.
 
         Raises:
             ValueError: as ``kinematics``.
@@ -159,19 +166,25 @@ class SerialArm:
         if not self._fixed_base:  # a base that moves with the joints: the general path
             kin = self.kinematics(q, links, checked)
             return [kin.jacobians[link] for link in links]
-        if not checked:
-            q = self.check_configuration(q)
-        model, data = self.model, self.data
-        pin.computeJointJacobians(model, data, self.pinocchio_configuration(q))
-        rotate = self._base_rotation6
-        jacs = []
-        for link in links:
-            frame = self._frames.get(link)
-            if frame is None:
+        frames = self._frame_lists.get(links)
+        if frames is None:
+            frames = tuple(self._frames.get(link) for link in links)
+            if None in frames:
+                link = links[frames.index(None)]
                 raise ValueError(f'link {link!r} is not on the chain {list(self.links)}')
-            jac = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
-            jacs.append(jac if rotate is None else rotate.dot(jac))
-        return jacs
+            if isinstance(links, tuple):  # a stack asks with the same tuple at every step
+                self._frame_lists[links] = frames
+        if not checked:
+            q = checked_configuration(q, self.model.nv)
+        model, data = self.model, self.data
+        config = q if self._q_is_config else self.pinocchio_configuration(q)
+        if len(frames) == 1:  # forward kinematics and that one frame's Jacobian, one call
+            jacs = [pin.computeFrameJacobian(model, data, config, frames[0], _IN_WORLD_AXES)]
+        else:
+            pin.computeJointJacobians(model, data, config)
+            jacs = [pin.getFrameJacobian(model, data, frame, _IN_WORLD_AXES) for frame in frames]
+        rotate = self._base_rotation6
+        return jacs if rotate is None else [rotate.dot(jac) for jac in jacs]
 
 
 def rotation_vector(rotation: np.ndarray) -> np.ndarray:

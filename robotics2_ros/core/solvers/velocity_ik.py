@@ -343,7 +343,12 @@ class RecursiveTaskPrioritySolver(VelocitySolver):
         takes all n joints the posture gets exactly nothing, as the SVD's truncation gives.
         """
         tol = self.rank_tolerance
-        pinv, sigma, rank = _level_pseudoinverse(jac, tol)
+        rows = jac.shape[0]
+        found = gram_pseudoinverse(jac, tol) if 2 < rows <= n else None
+        if found is not None:  # a well-conditioned pose or position task: straight to the Gram
+            pinv, sigma, rank = found[0], math.sqrt(float(found[1][0])), rows
+        else:
+            pinv, sigma, rank = _level_pseudoinverse(jac, tol)
         primary = pinv.dot(vel)
         residual = posture - primary
         if rank >= n:

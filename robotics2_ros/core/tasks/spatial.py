@@ -166,8 +166,10 @@ class SpatialTaskStack:
         self.dims = tuple(t.dim for t in self.tasks)
         self.labels = tuple(f'{t.name}.{c}' for t in self.tasks for c in t.labels)
         self.links = tuple(dict.fromkeys(t.link for t in self.tasks if t.link is not None))
-        # Per task: None (the identity) or (index into links, its rows of the link's Jacobian).
-        self._plan = tuple(None if t.link is None else (self.links.index(t.link), _ROWS[t.type])
+        # Per task: None (the identity) or (index into links, its rows of the link's Jacobian,
+        # None for all six: no view to build).
+        self._plan = tuple(None if t.link is None else
+                           (self.links.index(t.link), None if t.type == 'pose' else _ROWS[t.type])
                            for t in self.tasks)
         # The shared identity: the recursive solver takes a posture level without an SVD.
         self._identity = identity_jacobian(arm.num_joints)
@@ -179,8 +181,8 @@ class SpatialTaskStack:
     def jacobians(self, q: np.ndarray, checked: bool = False) -> list:
         """Task Jacobians (dim, n), one per task, in base axes."""
         link_jacobians = self.arm.link_jacobians(q, self.links, checked)
-        return [self._identity if step is None else link_jacobians[step[0]][step[1]]
-                for step in self._plan]
+        return [self._identity if step is None else link_jacobians[step[0]] if step[1] is None
+                else link_jacobians[step[0]][step[1]] for step in self._plan]
 
     def values(self, q: np.ndarray) -> list:
         """Task values, one array per task (see the module docstring for units)."""
