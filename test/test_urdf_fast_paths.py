@@ -231,15 +231,17 @@ def test_link_jacobians_match_the_numpy_urdf_kinematics_for_a_turned_base():
     for base in ('panda_link0', 'panda_link2'):  # panda_link2's axes are not the world's
         chain = load_chain(xml, base, 'panda_hand_tcp')
         arm = chain.arm
-        links = ('panda_link5', 'panda_hand_tcp')
-        for _ in range(5):
-            q = inside(chain, rng)
-            fast = arm.link_jacobians(q, links)
-            poses = arm.kinematics(q, links)
-            for link, jac in zip(links, fast):
-                ref = oracle.jacobian(base, link, chain.joint_names, q)
-                np.testing.assert_allclose(jac, ref, atol=1e-7)
-                np.testing.assert_allclose(jac, poses.jacobians[link], atol=1e-12)
+        # Two links (joint Jacobians, then each frame's) and one (its frame Jacobian alone).
+        for links in (('panda_link5', 'panda_hand_tcp'), ('panda_hand_tcp',), ('panda_link6',)):
+            for _ in range(5):
+                q = inside(chain, rng)
+                fast = arm.link_jacobians(q, links)
+                poses = arm.kinematics(q, links)
+                assert len(fast) == len(links)
+                for link, jac in zip(links, fast):
+                    ref = oracle.jacobian(base, link, chain.joint_names, q)
+                    np.testing.assert_allclose(jac, ref, atol=1e-7)
+                    np.testing.assert_allclose(jac, poses.jacobians[link], atol=1e-12)
 
 
 def test_link_jacobians_refuse_what_kinematics_refuses():
