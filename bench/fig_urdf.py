@@ -38,7 +38,7 @@ ratios.  Nothing is asserted: a missed target is a row that says **missed**.
 
 It prints the figures as Markdown (the format of ``results.md``), writes the same text to
 ``DIR/fig_urdf.md`` and the plot to ``DIR/fig_urdf.png`` (default DIR: ``output/bench`` in the
-checkout, which git ignores).  About 25 s in full, 8 s with ``--quick``, on the 2-core machine.
+checkout, which git ignores).  About 15 s in full, 5 s with ``--quick``, on the 2-core machine.
 """
 
 import argparse
@@ -616,7 +616,7 @@ def plot_growth(joints, medians, path, title=''):
 
 def parse_args(argv):
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--quick', action='store_true', help='fewer repeats (about 8 s)')
+    parser.add_argument('--quick', action='store_true', help='fewer repeats (about 5 s)')
     parser.add_argument('--output-dir', default=str(REPO / 'output' / 'bench'),
                         help='folder for fig_urdf.png and fig_urdf.md (default: %(default)s)')
     return parser.parse_args(argv)
