@@ -24,6 +24,11 @@ import pinocchio as pin
 from robotics2_ros.core.arms.configuration import checked_configuration
 
 
+#: Pinocchio's frame Jacobians at the frame's origin in the world's axes (the base's, up to
+#: its constant rotation: ``SerialArm._base_rotation6``).
+_IN_WORLD_AXES = pin.LOCAL_WORLD_ALIGNED
+
+
 @dataclass(frozen=True)
 class LinkKinematics:
     """One state's answers: pose and Jacobian of each link asked for, relative to the base.
@@ -68,12 +73,26 @@ class SerialArm:
         idx = np.array([j.idx_q for j in joints])
         self._plain_q = idx[~self.continuous]
         self._cos_q = idx[self.continuous]
+        # Pinocchio's configuration is q itself when every joint is one coordinate, in order.
+        self._q_is_config = bool(not self.continuous.any()
+                                 and np.array_equal(idx, np.arange(len(joints))))
         self._frames = {}
+        self._frame_lists = {}  # a tuple of links -> their frame ids (link_jacobians)
         for link in (base_link,) + self.links:
             if not model.existFrame(link, pin.BODY):
                 raise ValueError(f'link {link!r} is not a link of the model')
             # BODY: a URDF may name a link and a joint alike, and both become frames.
             self._frames[link] = model.getFrameId(link, pin.BODY)
+        # A base on the universe joint (what load_chain builds: every joint above it locked)
+        # has a constant placement, so Jacobians need no forward kinematics of the base:
+        # (6, 6) blockdiag(R^T, R^T) rotates them into base axes (None: R is the identity).
+        base_frame = model.frames[self._frames[base_link]]
+        self._fixed_base = base_frame.parentJoint == 0
+        rotation_t = np.asarray(base_frame.placement.rotation).T
+        self._base_rotation6 = None
+        if self._fixed_base and not np.array_equal(rotation_t, np.eye(3)):
+            self._base_rotation6 = np.zeros((6, 6))
+            self._base_rotation6[:3, :3] = self._base_rotation6[3:, 3:] = rotation_t
 
     @property
     def num_joints(self) -> int:
@@ -85,7 +104,12 @@ class SerialArm:
         return checked_configuration(q, self.num_joints)
 
     def pinocchio_configuration(self, q: np.ndarray) -> np.ndarray:
-        """Pinocchio's configuration vector (nq,) for joint positions q (n,)."""
+        """Pinocchio's configuration vector (nq,) for joint positions q (n,).
+
+        Where every joint is one coordinate, in order, that is q itself (not a copy).
+        """
+        if self._q_is_config:
+            return q
         config = np.empty(self.model.nq)
         config[self._plain_q] = q[~self.continuous]
         angles = q[self.continuous]
@@ -126,6 +150,41 @@ class SerialArm:
                 jac = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
                 jacs[link] = np.vstack((base_rotation_t @ jac[:3], base_rotation_t @ jac[3:]))
         return LinkKinematics(positions, rotations, jacs)
+
+    def link_jacobians(self, q: np.ndarray, links: Sequence[str],
+                       checked: bool = False) -> list:
+        """Jacobians (6, n) of ``links`` at q, in base axes (as ``kinematics``), nothing else.
+
+        The control loop's call: one ``computeFrameJacobian`` for one link, else one
+        ``computeJointJacobians`` and one ``getFrameJacobian`` per link (which places that
+        frame itself); none of the poses of ``kinematics``.
+
+        Raises:
+            ValueError: as ``kinematics``.
+
+        """
+        if not self._fixed_base:  # a base that moves with the joints: the general path
+            kin = self.kinematics(q, links, checked)
+            return [kin.jacobians[link] for link in links]
+        frames = self._frame_lists.get(links)
+        if frames is None:
+            frames = tuple(self._frames.get(link) for link in links)
+            if None in frames:
+                link = links[frames.index(None)]
+                raise ValueError(f'link {link!r} is not on the chain {list(self.links)}')
+            if isinstance(links, tuple):  # a stack asks with the same tuple at every step
+                self._frame_lists[links] = frames
+        if not checked:
+            q = checked_configuration(q, self.model.nv)
+        model, data = self.model, self.data
+        config = q if self._q_is_config else self.pinocchio_configuration(q)
+        if len(frames) == 1:  # forward kinematics and that one frame's Jacobian, one call
+            jacs = [pin.computeFrameJacobian(model, data, config, frames[0], _IN_WORLD_AXES)]
+        else:
+            pin.computeJointJacobians(model, data, config)
+            jacs = [pin.getFrameJacobian(model, data, frame, _IN_WORLD_AXES) for frame in frames]
+        rotate = self._base_rotation6
+        return jacs if rotate is None else [rotate.dot(jac) for jac in jacs]
 
 
 def rotation_vector(rotation: np.ndarray) -> np.ndarray:

@@ -74,8 +74,8 @@ import math
 import numpy as np
 
 from robotics2_ros.core.solvers.velocity_ik import (
-    _as_problem, _identity, _min_singular, DEFAULT_RANK_TOLERANCE, GRAM_CONDITION_FLOOR,
-    VelocitySolution, VelocitySolver)
+    _as_problem, _identity, _IDENTITIES, _min_singular, DEFAULT_RANK_TOLERANCE,
+    GRAM_CONDITION_FLOOR, gram_pseudoinverse, VelocitySolution, VelocitySolver)
 
 #: Relative slack [-] on the box in feasibility tests (times 1 + the largest finite |bound|):
 #: the solver's points are inside the box up to this, and the command is clipped by at most it.
@@ -142,6 +142,14 @@ def _factor(projected, tol, with_drop=True):
             pinv = projected.T.dot(np.array(((c, -b), (-b, a))) / det)
             s = np.sqrt(np.array((largest, det / largest)))
             return pinv, pinv.dot(projected) if with_drop else None, 2, s
+    elif rows <= cols:
+        # A pose task's six rows: the Gram form, as ``velocity_ik`` takes it, while the
+        # conditioning allows; the singular values are the roots of the Gram's eigenvalues.
+        found = gram_pseudoinverse(projected, tol)
+        if found is not None:
+            pinv, eig = found
+            s = np.sqrt(eig[::-1])
+            return pinv, pinv.dot(projected) if with_drop else None, rows, s
     try:
         u, s, vt = np.linalg.svd(projected, full_matrices=False)
     except np.linalg.LinAlgError:
@@ -156,7 +164,21 @@ def _factor(projected, tol, with_drop=True):
 
 
 def _decompose(jac, projector, tol, with_drop=True):
-    """``_factor`` of M = J_k P for one level."""
+    """``_factor`` of M = J_k P for one level.
+
+    A level whose Jacobian is ``velocity_ik.identity_jacobian(n)`` (a posture) has M = P, an
+    orthogonal projector (the levels above, less the saturated joints' directions): its own
+    pseudoinverse and row-space projector, of rank trace P and singular values 1 and 0; no
+    decomposition.
+    """
+    if jac is _IDENTITIES.get(jac.shape[1]):
+        rank = round(float(projector.trace()))
+        s = np.zeros(jac.shape[0])
+        s[:rank] = 1.0
+        if rank <= 0:
+            zeros = np.zeros_like(projector)
+            return zeros, zeros if with_drop else None, 0, s
+        return projector, projector if with_drop else None, rank, s
     return _factor(jac.dot(projector), tol, with_drop)
 
 
@@ -228,6 +250,8 @@ def _box_least_squares(mat, target, x, basis, lo, hi, tol):
     motion at or below ``tol`` count as zero.
     """
     x = np.array(x, dtype=float)
+    if basis is not None and basis.shape[1] == 1:
+        return _line_least_squares(mat, target, x, basis[:, 0], lo, hi, tol)
     size = x.shape[0]
     lows, highs = lo.tolist(), hi.tolist()
     at = [0] * size  # -1 at lower, +1 at upper, 0 free
@@ -300,6 +324,38 @@ def _box_least_squares(mat, target, x, basis, lo, hi, tol):
     return x
 
 
+def _line_least_squares(mat, target, x, u, lo, hi, tol):
+    """``_box_least_squares`` where the free motion is one line x + t u (|u| = 1), exactly.
+
+    A 7-joint arm under a pose task leaves one such line to the levels below.  The objective
+    is a parabola in t: its minimum t = g.(target - mat x) / |g|^2 (g = mat u; t = 0 where
+    |g| <= tol) clipped to the interval the box leaves along u, which holds 0 (x is inside);
+    the joints whose bound ends the interval there are set on it, as the active-set method
+    sets the joints it stops at.  A joint whose |u_j|^2 is rounding (ROW_NOISE) does not move
+    with t and constrains nothing.
+    """
+    g = mat.dot(u)
+    gg = float(g.dot(g))
+    t = float(g.dot(target - mat.dot(x))) / gg if gg > tol * tol else 0.0
+    if t == 0.0:
+        return x
+    moving = u * u > ROW_NOISE
+    if not moving.any():
+        return x
+    rows = np.flatnonzero(moving)
+    step = u[rows]
+    bound = np.where(step * t > 0.0, hi[rows], lo[rows])
+    room = np.maximum((bound - x[rows]) / (step * math.copysign(1.0, t)), 0.0)
+    reach = float(room.min())
+    if abs(t) <= reach:
+        return x + t * u
+    t = math.copysign(reach, t)
+    x = x + t * u
+    stopped = rows[room == reach]
+    x[stopped] = bound[room == reach]
+    return x
+
+
 def _pinv(mat, tol):
     # The pseudoinverse alone (singular values at or below tol cut), the cheap forms first.
     rows, cols = mat.shape
@@ -317,7 +373,11 @@ def _pinv(mat, tol):
 
 
 def _range_basis(projector):
-    # Orthonormal basis of range(P) of an orthogonal projector (eigenvalues 0 or 1).
+    # Orthonormal basis of range(P) of an orthogonal projector (eigenvalues 0 or 1).  Of rank
+    # one (trace 1: a 7-joint arm under a pose task), P = u u^T: its largest column, scaled.
+    if round(float(projector.trace())) == 1:
+        joint = int(np.argmax(np.diagonal(projector)))
+        return projector[:, joint:joint + 1] / math.sqrt(float(projector[joint, joint]))
     values, vectors = np.linalg.eigh(projector)
     return vectors[:, values > 0.5]
 
@@ -339,7 +399,8 @@ class SaturationInNullSpaceSolver(VelocitySolver):
     def __init__(self, rank_tolerance: float = DEFAULT_RANK_TOLERANCE):
         self.rank_tolerance = rank_tolerance
 
-    def solve(self, jacobians, velocities, lower=None, upper=None) -> SaturationSolution:
+    def solve(self, jacobians, velocities, lower=None, upper=None,
+              checked: bool = False) -> SaturationSolution:
         """Joint velocities [rad/s] realising the tasks by priority within lower <= qdot <= upper.
 
         Args:
@@ -348,6 +409,10 @@ class SaturationInNullSpaceSolver(VelocitySolver):
             lower, upper: joint-velocity box, each (n,) (None: unbounded, giving the plain
                 recursive task-priority solution); infinite entries are allowed, and the box
                 need not contain 0.
+            checked: the Jacobians and velocities are known to be float arrays of matching
+                shapes and finite (the control law's: its Jacobians come from a checked
+                configuration, its task velocities are checked one by one), as
+                ``RecursiveTaskPrioritySolver.solve`` takes it; the box is checked anyway.
 
         Raises:
             ValueError: bounds of the wrong shape, NaN or crossed.
@@ -355,7 +420,10 @@ class SaturationInNullSpaceSolver(VelocitySolver):
                 (a defect of the solver, never clipped away silently).
 
         """
-        jacs, vels, n = _as_problem(jacobians, velocities)
+        if checked:
+            jacs, vels, n = jacobians, velocities, jacobians[0].shape[1]
+        else:
+            jacs, vels, n = _as_problem(jacobians, velocities)
         lo, hi = _check_box(lower, upper, n)
         # The largest finite |bound| sets the slack; inf - inf is NaN, which max() skips.
         peak = max((abs(v) for v in lo.tolist() + hi.tolist() if v - v == 0.0), default=0.0)

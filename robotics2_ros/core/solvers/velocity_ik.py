@@ -273,16 +273,30 @@ class RecursiveTaskPrioritySolver(VelocitySolver):
             jacs, vels, n = jacobians, velocities, jacobians[0].shape[1]
         else:
             jacs, vels, n = _as_problem(jacobians, velocities)
-        qdot = np.zeros(n)
+        identity = _IDENTITIES.get(n)  # a posture's Jacobian, when it is this very array
+        if (len(jacs) == 2 and jacs[1] is identity and jacs[0] is not identity
+                and self.damping is None and self.primary_damping is None
+                and self.max_joint_speed is None):
+            return self._task_and_posture(jacs[0], vels[0], vels[1], n)
+        qdot = None  # zero before the first level, without building it
         projector = None  # the identity before the first level, without building it
+        free = n  # rank of the projector: the freedom the levels above left
         count = len(jacs)
         contributions, sigmas, dampings = [], [], []
         singular = False
         for level, (jac, vel) in enumerate(zip(jacs, vels)):
-            # ndarray.dot, not @: for these tiny matrices it is several times cheaper.
-            projected = jac if projector is None else jac.dot(projector)
             schedule = self.primary_damping if level == 0 else self.damping
-            proj_pinv, sigma, exact = _level_pseudoinverse(projected, self.rank_tolerance)
+            on_projector = jac is identity
+            if on_projector:
+                # J_k = I: M = P_{k-1}, an orthogonal projector, and M# = M; no decomposition.
+                proj_pinv, sigma = _projector_level(projector, n, free)
+                projected = proj_pinv
+                residual = vel if qdot is None else vel - qdot
+            else:
+                # ndarray.dot, not @: for these tiny matrices it is several times cheaper.
+                projected = jac if projector is None else jac.dot(projector)
+                proj_pinv, sigma, rank = _level_pseudoinverse(projected, self.rank_tolerance)
+                residual = vel if qdot is None else vel - jac.dot(qdot)
             lam = 0.0
             if schedule is None:
                 singular |= sigma <= self.rank_tolerance
@@ -290,23 +304,61 @@ class RecursiveTaskPrioritySolver(VelocitySolver):
             else:
                 lam = schedule.damping(sigma)
                 singular |= lam > 0.0
-                damped = proj_pinv if lam == 0.0 else damped_pseudoinverse(projected, lam)[0]
-            step = damped.dot(vel - jac.dot(qdot)) if level else damped.dot(vel)
+                if lam == 0.0:
+                    damped = proj_pinv
+                elif on_projector:
+                    # A projector's singular values are 1 and 0: the damped gains 1 / (1 + l^2)
+                    # and 0, i.e. M / (1 + l^2).
+                    damped = proj_pinv * (1.0 / (1.0 + lam * lam))
+                else:
+                    damped = damped_pseudoinverse(projected, lam)[0]
+            step = damped.dot(residual)
             contributions.append(step)
-            qdot = qdot + step
+            qdot = step if qdot is None else qdot + step
             sigmas.append(sigma)
             dampings.append(lam)
             if level + 1 < count:
+                if on_projector:  # M# M = M: nothing is left for the levels below
+                    projector, free = np.zeros((n, n)), 0
+                    continue
                 # Null space of levels 1..k inside that of 1..k-1: P_k = P_{k-1} - M# M with
                 # M = J_k P_{k-1}, whose rows lie in range(P_{k-1}); the undamped M# is the
                 # one that spans M's row space, whatever the damping of the step.
                 drop = proj_pinv.dot(projected)
                 projector = (_identity(n) - drop) if projector is None else projector - drop
+                free -= rank
         scales = (1.0,) * count
         if self.max_joint_speed is not None:
             qdot, scales = scale_lowest_priority_first(contributions, self.max_joint_speed)
         return VelocitySolution(qdot, tuple(sigmas), tuple(dampings), singular, scales,
                                 tuple(contributions))
+
+    def _task_and_posture(self, jac, vel, posture, n):
+        """Return the loop's answer for [a task, a posture below it], undamped, in a line.
+
+        The commonest stack of a URDF arm (a link task, then the posture in its null space);
+        without the loop's bookkeeping its cost is the task level's pseudoinverse and four
+        products.  P1 r = r - J# (J r) (P1 = I - J# J is never built); P1# = P1, whose
+        smallest singular value is 0 where J takes any rank (1 where it takes none); where J
+        takes all n joints the posture gets exactly nothing, as the SVD's truncation gives.
+        """
+        tol = self.rank_tolerance
+        rows = jac.shape[0]
+        found = gram_pseudoinverse(jac, tol) if 2 < rows <= n else None
+        if found is not None:  # a well-conditioned pose or position task: straight to the Gram
+            pinv, sigma, rank = found[0], math.sqrt(float(found[1][0])), rows
+        else:
+            pinv, sigma, rank = _level_pseudoinverse(jac, tol)
+        primary = pinv.dot(vel)
+        residual = posture - primary
+        if rank >= n:
+            secondary, sigma2 = np.zeros(n), 0.0
+        else:
+            secondary = residual - pinv.dot(jac.dot(residual))
+            sigma2 = 0.0 if rank else 1.0
+        return VelocitySolution(primary + secondary, (sigma, sigma2), (0.0, 0.0),
+                                sigma <= tol or sigma2 <= tol, (1.0, 1.0),
+                                (primary, secondary))
 
 
 _IDENTITIES = {}
@@ -321,29 +373,103 @@ def _identity(n: int) -> np.ndarray:
     return eye
 
 
+def identity_jacobian(n: int) -> np.ndarray:
+    """Return the (n, n) identity, read-only and shared: the Jacobian of a task on all joints.
+
+    ``RecursiveTaskPrioritySolver`` knows this very array (a posture task's Jacobian) and
+    solves its level without a decomposition: J_k P_{k-1} = P_{k-1} is an orthogonal
+    projector, its own pseudoinverse.  Any other array, ``np.eye(n)`` included, takes the
+    general path, with the same answer to rounding.
+    """
+    return _identity(n)
+
+
+def _projector_level(projector, n: int, free: int):
+    """Return (M#, sigma_min) for M = P, the orthogonal projector of the levels above.
+
+    M# = P (P symmetric and idempotent); its singular values are 1 (``free`` = rank P of
+    them: n minus the ranks the levels above kept) and 0, so sigma_min is 1 where the levels
+    above took nothing (P = I) and 0 otherwise.  Where no freedom is left, M# is exactly
+    zero, as the SVD's truncation makes it.
+    """
+    if projector is None:
+        return _identity(n), 1.0
+    if free <= 0:
+        return np.zeros((n, n)), 0.0
+    return projector, 1.0 if free >= n else 0.0
+
+
 #: Below this ratio sigma_min^2 / sigma_max^2, a level's pseudoinverse comes from an SVD: the
 #: Gram form loses about eps / ratio of relative accuracy, too much next to a singularity.
 GRAM_CONDITION_FLOOR = 1e-6
 
 
+#: eigenpy's (Eigen's) SelfAdjointEigenSolver, its success code and option for eigenvalues
+#: only, and its Cholesky LLT; None where eigenpy (installed with Pinocchio) is missing.  Looked
+#: up at the first use, not at import.
+_EIGEN_SOLVER = ()
+
+
+def gram_pseudoinverse(mat: np.ndarray, tol: float):
+    """Return (M#, eigenvalues of M M^T ascending) for a well-conditioned (m, n) M, m <= n.
+
+    M# = M^T (M M^T)^-1, where the Gram matrix G = M M^T has its smallest eigenvalue above
+    ``GRAM_CONDITION_FLOOR`` times its largest and above tol^2; None otherwise (the caller then
+    takes the SVD: the Gram form loses eps / ratio of relative accuracy).  Through eigenpy
+    (Eigen) where it is installed: G's eigenvalues alone, then a Cholesky solve G X = M,
+    X^T = M#; for a pose task's 6x6 G that costs a third of ``numpy.linalg.eigh``, whose Python
+    wrapper alone (checks, error state, result tuple) outweighs LAPACK's work at this size.
+    Without eigenpy, ``numpy.linalg.eigh`` and M^T V diag(1/w) V^T.
+    """
+    global _EIGEN_SOLVER
+    if _EIGEN_SOLVER == ():
+        try:
+            from eigenpy import ComputationInfo, DecompositionOptions, LLT, \
+                SelfAdjointEigenSolver
+            _EIGEN_SOLVER = (SelfAdjointEigenSolver, ComputationInfo.Success,
+                             DecompositionOptions.EigenvaluesOnly, LLT)
+        except ImportError:
+            _EIGEN_SOLVER = None
+    gram = mat.dot(mat.T)
+    if _EIGEN_SOLVER is None:
+        try:
+            eig, vecs = np.linalg.eigh(gram)
+        except np.linalg.LinAlgError:
+            return None
+    else:
+        solver_type, success, values_only, cholesky = _EIGEN_SOLVER
+        solver = solver_type(gram, values_only)
+        if solver.info() != success:
+            return None
+        eig = solver.eigenvalues()
+    low, high = float(eig[0]), float(eig[-1])
+    if not (low > GRAM_CONDITION_FLOOR * high and low > tol * tol):
+        return None
+    if _EIGEN_SOLVER is None:
+        return mat.T.dot((vecs / eig).dot(vecs.T)), eig
+    # Positive definite with condition below 1e6 (just checked): the factorisation holds.
+    return cholesky(gram).solve(mat).T, eig
+
+
 def _level_pseudoinverse(mat: np.ndarray, tol: float):
-    """Return (M#, sigma_min, gram) for one level's (m, n) matrix M.
+    """Return (M#, sigma_min, rank) for one level's (m, n) matrix M.
 
     Well-conditioned levels (the common case) take M# = M^T (M M^T)^-1 with the small Gram
     matrix inverted in closed form for m <= 2: several times cheaper than an SVD for the
     exercise's sizes.  Anything else (m > n, nearly or exactly singular) goes through the SVD
-    with singular values <= ``tol`` truncated, as ``pseudoinverse`` does.
+    with singular values <= ``tol`` truncated, as ``pseudoinverse`` does.  ``rank`` is the
+    number of singular values M# inverts (m on the Gram path).
     """
     rows, cols = mat.shape
     if rows <= cols:
-        gram = mat.dot(mat.T)
         if rows == 1:
-            g = float(gram[0, 0])
+            g = float(mat.dot(mat.T)[0, 0])
             if g > tol * tol:
-                return mat.T / g, math.sqrt(g), True
+                return mat.T / g, math.sqrt(g), 1
             # The one singular value is sqrt(g) <= tol: truncated, as the SVD would.
-            return np.zeros((cols, 1)), math.sqrt(g), True
+            return np.zeros((cols, 1)), math.sqrt(g), 0
         elif rows == 2:
+            gram = mat.dot(mat.T)
             a, b, c = float(gram[0, 0]), float(gram[0, 1]), float(gram[1, 1])
             half_gap = math.hypot(0.5 * (a - c), b)
             largest = 0.5 * (a + c) + half_gap
@@ -352,13 +478,13 @@ def _level_pseudoinverse(mat: np.ndarray, tol: float):
             # absolute rank tolerance (a level left no freedom is rounding, ~1e-16, both ways).
             if det > GRAM_CONDITION_FLOOR * largest * largest and det > tol * tol * largest > 0:
                 inverse = np.array(((c, -b), (-b, a))) / det
-                return mat.T.dot(inverse), math.sqrt(det / largest), True
+                return mat.T.dot(inverse), math.sqrt(det / largest), 2
         else:
-            eig = np.linalg.eigvalsh(gram)
-            if eig[0] > GRAM_CONDITION_FLOOR * eig[-1] and eig[0] > tol * tol:
-                return mat.T.dot(np.linalg.inv(gram)), math.sqrt(eig[0]), True
+            found = gram_pseudoinverse(mat, tol)
+            if found is not None:
+                return found[0], math.sqrt(float(found[1][0])), rows
     inv, s = pseudoinverse(mat, tol)
-    return inv, _min_singular(s, rows), False
+    return inv, _min_singular(s, rows), int(np.count_nonzero(s > tol))
 
 
 def robust_solver(threshold: float = 0.1, max_damping: float = 0.1,
@@ -417,8 +543,11 @@ def largest_feasible_factor(base: np.ndarray, step: np.ndarray, lower, upper) ->
     ``base`` is assumed inside the box; joints where it is not constrain nothing more.
     """
     base, step = np.asarray(base, float), np.asarray(step, float)
-    lower = np.broadcast_to(np.asarray(lower, float), base.shape)
-    upper = np.broadcast_to(np.asarray(upper, float), base.shape)
+    lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+    if lower.shape != base.shape:  # a number, or one bound for every joint
+        lower = np.broadcast_to(lower, base.shape)
+    if upper.shape != base.shape:
+        upper = np.broadcast_to(upper, base.shape)
     factor = 1.0
     # Only a step that leaves the box within [0, 1] constrains the factor.
     over = (step > 0.0) & (base + step > upper)
@@ -436,7 +565,13 @@ def scale_to_limit(qdot: np.ndarray, limit, lower=None):
     The direction is kept.  Returns (scaled qdot, factor in [0, 1]).
     """
     if lower is None:
-        peak = float(np.max(np.abs(qdot) / limit)) if qdot.size else 0.0
+        if not qdot.size:
+            peak = 0.0
+        elif isinstance(limit, float):
+            # Dividing by one positive number keeps the order: the peak of |qdot| / limit.
+            peak = float(np.abs(qdot).max()) / limit
+        else:
+            peak = float(np.max(np.abs(qdot) / limit))
         if peak <= 1.0:
             return qdot, 1.0
         return qdot / peak, 1.0 / peak

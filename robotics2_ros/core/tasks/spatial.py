@@ -26,6 +26,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from robotics2_ros.core.arms.serial import rotation_vector, SerialArm
+from robotics2_ros.core.solvers.velocity_ik import identity_jacobian
 
 #: Task types of a serial arm, by the name users write in parameters.
 SPATIAL_TASK_TYPES = ('pose', 'position', 'orientation', 'position_x', 'position_y',
@@ -113,6 +114,8 @@ class PostureTask:
                              'finite')
         if not (np.isfinite(self.gain) and self.gain >= 0.0):
             raise ValueError(f'{self.name}.gain = {self.gain!r} must be finite and >= 0')
+        # Not a field: the array velocity() subtracts from, built once.
+        object.__setattr__(self, '_reference', np.array(self.reference, dtype=float))
 
     @property
     def dim(self) -> int:
@@ -126,7 +129,7 @@ class PostureTask:
 
     def velocity(self, q: np.ndarray) -> np.ndarray:
         """Return the posture's own task velocity [rad/s or m/s]: gain (reference - q)."""
-        return self.gain * (np.asarray(self.reference) - q)
+        return self.gain * (self._reference - q)
 
 
 def make_spatial_task(arm: SerialArm, name: str, task_type: str, link: Optional[str] = None,
@@ -163,7 +166,13 @@ class SpatialTaskStack:
         self.dims = tuple(t.dim for t in self.tasks)
         self.labels = tuple(f'{t.name}.{c}' for t in self.tasks for c in t.labels)
         self.links = tuple(dict.fromkeys(t.link for t in self.tasks if t.link is not None))
-        self._identity = np.eye(arm.num_joints)
+        # Per task: None (the identity) or (index into links, its rows of the link's Jacobian,
+        # None for all six: no view to build).
+        self._plan = tuple(None if t.link is None else
+                           (self.links.index(t.link), None if t.type == 'pose' else _ROWS[t.type])
+                           for t in self.tasks)
+        # The shared identity: the recursive solver takes a posture level without an SVD.
+        self._identity = identity_jacobian(arm.num_joints)
 
     def kinematics(self, q: np.ndarray, checked: bool = False, jacobians: bool = True):
         """Return the arm's ``LinkKinematics`` of every task link at q."""
@@ -171,9 +180,9 @@ class SpatialTaskStack:
 
     def jacobians(self, q: np.ndarray, checked: bool = False) -> list:
         """Task Jacobians (dim, n), one per task, in base axes."""
-        kin = self.kinematics(q, checked)
-        return [self._identity if t.link is None else t.jacobian(kin.jacobians[t.link])
-                for t in self.tasks]
+        link_jacobians = self.arm.link_jacobians(q, self.links, checked)
+        return [self._identity if step is None else link_jacobians[step[0]] if step[1] is None
+                else link_jacobians[step[0]][step[1]] for step in self._plan]
 
     def values(self, q: np.ndarray) -> list:
         """Task values, one array per task (see the module docstring for units)."""
