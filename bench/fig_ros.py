@@ -38,7 +38,7 @@ NAMESPACES = {ECHO: '/bench_echo', CONTROLLER: '/bench_ctl', SINGLE: '/bench_ctl
 #: A third level below the exercise's two: the angle of link 3, held (no desired velocity).
 STACK3_TASK = ('tool', 'orientation', 3)
 STACK3_PARAMS = {'tasks': '[ee, height, tool]', 'tool.type': 'orientation', 'tool.link': 3,
-                 'tool.desired_topic': 'tool_rate_desired'}
+                 'tool.desired_topic': 'tool_rate_desired', 'feedback_gains': '[0.0]'}
 LATENCY_RATE_HZ = 1000.0
 SUSTAINED_RATES_HZ = (500.0, 750.0, 1000.0, 1250.0, 1500.0, 2000.0, 3000.0, 4000.0)
 #: Figure 3's targets against the echo (issue 16): p50 ratio, worst-latency ratio; drops are

@@ -62,7 +62,9 @@ def controller_convention() -> str:
     import yaml
     from robotics2_ros.tools.processes import share_file
     doc = yaml.safe_load(share_file('config', 'task_priority_controller.yaml').read_text())
-    return doc['task_priority_controller']['ros__parameters']['joint_convention']
+    # The section is keyed '/**/task_priority_controller' (the node in any namespace).
+    section = next(v for k, v in doc.items() if k.split('/')[-1] == 'task_priority_controller')
+    return section['ros__parameters']['joint_convention']
 
 
 def configuration_cycle(count: int = 10000) -> np.ndarray:
