@@ -184,9 +184,21 @@ class KinematicsNode(Node):
             f'{stack_text}, singular below {p["singular_threshold"]:g}, warn below '
             f'{p["warn_threshold"]:g}')
 
-    def _warn_degenerate(self, tasks):
-        for task, ok in zip(tasks[1:], self.authority[1:]):
-            if not ok:
+    def _warn_degenerate(self, tasks, num_joints=None):
+        above = 0
+        for task, ok in zip(tasks, self.authority):
+            left = None if num_joints is None else num_joints - above
+            above += task.dim
+            if ok or task is tasks[0]:
+                continue
+            if left is not None and task.dim > left:
+                # A posture below a pose: more rows than freedom left, so sigma(J_k P) is 0
+                # by construction; it is served in part (least squares), not degenerate.
+                self.get_logger().info(
+                    f'task {task.name} has {task.dim} components and at most {max(left, 0)} '
+                    'joint directions left by the tasks above: it is served in part, in the '
+                    'least-squares sense; no algorithmic singularity is flagged for it')
+            else:
                 self.get_logger().warning(
                     f'task {task.name} has no authority in the null space of the tasks above '
                     'at any configuration: it is degenerate everywhere, no algorithmic '
@@ -225,7 +237,7 @@ class KinematicsNode(Node):
         stack = build_spatial_stack(p, chain)
         self.authority = levels_with_authority(stack.jacobians, chain.arm.num_joints)
         self.has_authority = all(self.authority[1:])
-        self._warn_degenerate(stack.tasks)
+        self._warn_degenerate(stack.tasks, chain.arm.num_joints)
         self.reader = JointStateReader(chain.joint_names, p['strict_joint_names'])
         self.frames = LinkFrames(chain.base_link, chain.links)
         self.kinematic_links = tuple(dict.fromkeys(stack.links + (chain.tip_link,)))

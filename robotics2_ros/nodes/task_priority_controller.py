@@ -359,6 +359,16 @@ class TaskPriorityController(Node):
         desired = []
         rotations = {}
         frames = [self.twist_frames.get(k, '') for k in range(self.levels)]
+        links = self.chain.links
+        for k, frame in enumerate(frames):
+            if frame and frame not in links:
+                # A twist in a link the new description lacks: no axes to read it in.
+                self.log.warn(f'{self.desired_topics[k]}: frame_id {frame!r} is not a link '
+                              'of the new robot_description: that task is held',
+                              key=f'{k} frame gone')
+                values = list(values)
+                values[self.level_input[k]] = None
+                frames[k] = ''
         wanted = [f for f in set(frames) if f]
         if wanted and any(values[i] is not None for i in self.level_input if i is not None):
             rotations = self.stack.arm.kinematics(q, wanted, True, jacobians=False).rotations
