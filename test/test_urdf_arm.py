@@ -260,3 +260,24 @@ def test_a_joint_without_its_parent_link_or_a_second_root_is_refused():
     with pytest.raises(UrdfError, match='one root link'):
         load_chain(_two_joint_arm('revolute').replace('<link name="l2"/>',
                                                       '<link name="l2"/><link name="loose"/>'))
+
+
+def test_joints_that_form_a_cycle_are_refused_not_followed_forever():
+    cyclic = _two_joint_arm('revolute').replace('</robot>', """
+  <link name="a"/><link name="b"/>
+  <joint name="ab" type="fixed"><parent link="a"/><child link="b"/></joint>
+  <joint name="ba" type="fixed"><parent link="b"/><child link="a"/></joint>
+</robot>""")
+    with pytest.raises(UrdfError, match=r"links \['a', 'b'\] are not below the root"):
+        load_chain(cyclic, tip_link='a')
+
+
+def test_the_law_holds_a_task_error_of_another_shape_instead_of_raising():
+    # task_errors labelled for a previous model can reach the law once: held, named.
+    chain, _ = chain_of('ur5')
+    stack = SpatialTaskStack(chain.arm, [LinkTask('tool', 'pose', 'tool0')])
+    law = TaskPriorityControlLaw(stack, ControlSettings(feedback_gains=(1.0,) * 6))
+    q = np.array([0.3, -1.2, 1.5, -0.8, 1.1, 0.4])
+    command = law.compute(q, [np.zeros(6)], [np.ones(7)])
+    assert command.status == 'held' and 'shape (7,)' in command.message
+    assert_allclose(command.qdot, 0.0)

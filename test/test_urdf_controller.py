@@ -17,7 +17,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from executables import exit_code_and_log
-from urdf_oracles import KINOVA, PANDA, SO100, textbook_task_priority, UrdfForwardKinematics
+from urdf_oracles import (
+    KINOVA, PANDA, SO100, textbook_task_priority, UR5, UrdfForwardKinematics)
 
 pytestmark = pytest.mark.integration
 
@@ -139,14 +140,29 @@ def test_panda_pose_with_a_posture_below_follows_the_oracle_in_base_and_tool_axe
                           10.0), suite.log('task_priority_controller')
     np.testing.assert_allclose(settle_on(probe, js, msg, expected_tool), expected_tool,
                                atol=ATOL)
-    # Non-finite and huge twists: the first dropped, the second saturated into the limits.
+    # Non-finite and huge twists: the first dropped, the second saturated into the limits:
+    # scaled uniformly, so the fastest joint is at its URDF velocity limit exactly.
     tool.publish(twist((float('nan'), 0.0, 0.0)))
-    tool.publish(twist((1e308, 0.0, 0.0)))
+    tool.publish(twist((1e150, 0.0, 0.0)))
+    velocity_limits = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])  # the URDF's
+    saturated = textbook_task_priority([jac, np.eye(7)], [np.array([1e150, 0, 0, 0, 0, 0]),
+                                                          posture])
+    saturated = saturated * np.min(velocity_limits / np.abs(saturated))
+    got = settle_on(probe, js, msg, saturated)
+    np.testing.assert_allclose(got, saturated, rtol=1e-6, atol=1e-9)
+    assert np.abs(got / velocity_limits).max() == pytest.approx(1.0, abs=1e-12)
+    # 1e308 overflows inside the solve: the command is held (zero), never non-finite.
+    tool.publish(twist((1e308, 1e308, 1e308), (1e308, 1e308, 1e308)))
     probe.clear('joint_velocity_commands')
     js.publish(msg)
     got = probe.wait_for_messages('joint_velocity_commands')[-1].data
-    velocity_limits = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])  # the URDF's
     assert np.all(np.isfinite(got)) and np.all(np.abs(got) <= velocity_limits + 1e-12), got
+
+    # A run-time change the URDF stack cannot take is refused, and the node runs on.
+    results = probe.set_parameters('task_priority_controller', {'feedback_gains': [1.0, 2.0]})
+    assert not results[0].successful and 'feedback_gains has 2 entries' in results[0].reason
+    tool.publish(twist(v[:3], v[3:]))
+    np.testing.assert_allclose(settle_on(probe, js, msg, expected), expected, atol=ATOL)
     # joint_states missing a controlled joint: no command, a warning naming it.
     probe.clear('joint_velocity_commands')
     js.publish(joint_state(PANDA_JOINTS[:6], q[:6]))
@@ -196,6 +212,27 @@ def test_kinova_with_continuous_joints_takes_its_description_from_the_topic(
         lambda: 'robot_description refused' in suite.log('task_priority_controller'), 10.0)
     assert 'previous model is kept' in suite.log('task_priority_controller')
     np.testing.assert_allclose(settle_on(probe, js, msg, expected), expected, atol=ATOL)
+
+    # A valid description of another arm: the controller moves over to it (its joints, its
+    # kinematics), task errors and all; the Kinova's joint_states are then not its own.
+    ur5 = UR5.read_text()
+    description.publish(String(data=ur5))
+    assert probe.wait_for(
+        lambda: 'new robot_description accepted' in suite.log('task_priority_controller'), 10.0)
+    ur5_joints = ['shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint',
+                  'wrist_2_joint', 'wrist_3_joint']
+    q5 = np.array([0.3, -1.2, 1.5, -0.8, 1.1, 0.4])
+    jac5 = UrdfForwardKinematics(ur5).jacobian('world', 'wrist_3_link', ur5_joints, q5)
+    expected5 = textbook_task_priority([jac5], [v])
+    hand.publish(twist(v[:3], v[3:]))
+    np.testing.assert_allclose(settle_on(probe, js, joint_state(ur5_joints, q5), expected5),
+                               expected5, atol=ATOL)
+    log = suite.log('task_priority_controller')
+    probe.clear('joint_velocity_commands')
+    js.publish(msg)
+    assert probe.wait_for(lambda: 'shoulder_pan_joint' in suite.log('task_priority_controller')
+                          [len(log):], 10.0)
+    assert probe.received('joint_velocity_commands') == []
 
 
 SO100_STACK = """

@@ -253,8 +253,8 @@ def test_the_description_comes_on_the_topic_and_a_malformed_one_later_keeps_the_
 
 def test_a_position_task_on_a_five_joint_arm_refuses_a_reference_in_an_unknown_frame(
         probe, suite, tmp_path):
-    # The Panda cut at panda_link5: five joints, the others extra.  (SO100, whose joint and
-    # link 'gripper' share a name, does not load: Pinocchio's buildReducedModel trips on it.)
+    # The Panda cut at panda_link5: five joints, the others extra (test_urdf_controller.py
+    # takes the SO-100 for its five-joint arm).
     xml = PANDA_XML
     fk = UrdfForwardKinematics(xml)
     joints = PANDA_JOINTS[:5]

@@ -254,7 +254,11 @@ class TaskPriorityControlLaw:
             for k in range(levels):
                 x = self._zeros[k] if desired[k] is None else np.asarray(desired[k], float)
                 if errors[k] is not None and self._has_gain[k]:
-                    x = x + self._gains[k] * np.asarray(errors[k], float)
+                    error = np.asarray(errors[k], float)
+                    if error.shape != self._zeros[k].shape:
+                        return self.held(f'task {k + 1} error has shape {error.shape}, the task '
+                                         f'{self._zeros[k].shape}', jacobians)
+                    x = x + self._gains[k] * error
                 if x.shape != self._zeros[k].shape or not np.isfinite(x).all():
                     return self.held(
                         f'task {k + 1} velocity {np.asarray(x).tolist()} (desired + K e) is '

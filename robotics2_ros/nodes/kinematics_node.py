@@ -356,6 +356,11 @@ class KinematicsNode(Node):
         self._place_pending(q)
         arm = stack.arm
         kin = arm.kinematics(q, self.kinematic_links, checked=True)
+        if not all(np.isfinite(j).all() for j in kin.jacobians.values()):
+            # Finite but huge positions (1e308 m on a prismatic joint) overflow the chain.
+            self.log.warn(f'joint_states {q.tolist()} give a non-finite kinematics: dropped',
+                          key='overflow')
+            return
         values, jacobians, errors = [], [], []
         for task, reference in zip(stack.tasks, self.references):
             if task.link is None:  # posture: its reference is its parameter

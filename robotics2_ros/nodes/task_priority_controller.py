@@ -84,8 +84,9 @@ OWN_PARAMETERS = [
                   'bounded), extended (J_E inverse, for comparison), sns (saturation in the '
                   'null space: strict priorities inside the joint-limit box)', choices=METHODS),
     ParameterSpec('feedback_gains', [0.0],
-                  'closed-loop gains K on task_errors: one for every component, or one per '
-                  'component in task_errors order (ee.x, ee.y, height.y); 0 = feed-forward',
+                  'closed-loop gains K on task_errors: one for every component (but a '
+                  "posture's, which has its own gain), or one per component in task_errors "
+                  'order (ee.x, ee.y, height.y); 0 = feed-forward',
                   unit='1/s', low=0.0, high=1000.0),
     ParameterSpec('joint_velocity_limit', 2.0,
                   'max |joint velocity| of the joints without their own max_velocity; larger '
@@ -168,7 +169,10 @@ def control_settings(params: dict, stack, limits=None) -> ControlSettings:
     """
     gains = list(params['feedback_gains'])
     if len(gains) == 1:
-        gains = gains * len(stack.labels)
+        # One gain for every component of the tasks fed back; a posture has its own gain
+        # (its velocity is already gain (reference - q)): counted twice it would pull at both.
+        gains = [0.0 if getattr(task, 'type', None) == 'posture' else gains[0]
+                 for task in stack.tasks for _ in range(task.dim)]
     return ControlSettings(method=params['method'],
                            joint_velocity_limit=params['joint_velocity_limit'],
                            saturation=params['saturation'],
@@ -185,7 +189,8 @@ class TaskPriorityController(Node):
     def __init__(self):
         super().__init__('task_priority_controller')
         specs = stack_parameter_specs(self, OWN_PARAMETERS, ('desired',), with_limits=True)
-        self.params = declare_parameters(self, specs, _cross_check,
+        self.chain = None
+        self.params = declare_parameters(self, specs, self._cross_check,
                                          on_change=self._on_parameters_set)
         p = self.params
         self.urdf = p['arm_model'] == URDF
@@ -211,7 +216,7 @@ class TaskPriorityController(Node):
         self.last_sent = (-math.inf, None)  # (monotonic time [s], qdot) of the last command
         self.last_q = None
         self.stale = ()
-        self.stack = self.law = self.chain = None
+        self.stack = self.law = None
         self.twist_frames = {}  # level -> frame_id of its last twist (URDF arms)
         self.frames = None  # the frame rule of a URDF arm's twists (LinkFrames)
 
@@ -248,6 +253,17 @@ class TaskPriorityController(Node):
                 'recover_into_limits is on: a joint past a position limit will be driven back '
                 'into its range even without a desired input')
 
+    def _cross_check(self, values):
+        """Check the values together; a URDF arm's law against its model too (error or None)."""
+        reason = _cross_check(values)
+        if reason or self.chain is None:
+            return reason
+        try:
+            stack = build_spatial_stack(values, self.chain)
+        except ValueError as err:
+            return str(err)
+        return _check_law(values, stack, merged_limits(self.chain, values, self.given))
+
     def _install(self, stack, joint_names, settings):
         """Run the law of ``stack`` on the joints ``joint_names`` (stack order)."""
         self.reader = JointStateReader(joint_names, self.params['strict_joint_names'])
@@ -276,7 +292,11 @@ class TaskPriorityController(Node):
         self.chain = chain
         self.frames = LinkFrames(chain.base_link, chain.links)
         self._install(stack, chain.joint_names, control_settings(p, stack, limits))
+        # What came for the old model means nothing for this one: its last command and
+        # position, and task errors labelled for its tasks (twists keep their frames).
         self.last_sent = (-math.inf, None)
+        self.last_q = None
+        self.freshness.forget(len(self.freshness.inputs) - 1)
         if not first:
             self._log_ready()
 
@@ -316,7 +336,7 @@ class TaskPriorityController(Node):
     # Inputs -------------------------------------------------------------------------------
 
     def _receive(self, index, value, header=None):
-        """Hand a checked input to the freshness rule; say so when it arrives stale."""
+        """Hand a checked input to the freshness rule (False: refused); say if it came stale."""
         topic = self.freshness.inputs[index].name
         stamp = stamp_ns(header) if header is not None else None
         try:
@@ -324,11 +344,12 @@ class TaskPriorityController(Node):
                                          self.get_clock().now().nanoseconds, stamp)
         except InputError as err:
             self.log.warn(f'{topic} dropped: {err}', key=f'{topic} future')
-            return
+            return False
         if old is not None:
             self.log.warn(f'{topic} arrived stamped {old:.3f} s old (command_timeout '
                           f'{self.freshness.timeout:g} s): it counts as stale',
                           key=f'{topic} old')
+        return True
 
     def _twist_callback(self, level, topic):
         def on_twist(msg):
@@ -344,8 +365,8 @@ class TaskPriorityController(Node):
             except InputError as err:
                 self.log.warn(f'{topic} dropped: {err}', key=f'{topic} value')
                 return
-            self.twist_frames[level] = frame
-            self._receive(self.level_input[level], v, msg.header)
+            if self._receive(self.level_input[level], v, msg.header):
+                self.twist_frames[level] = frame  # with its value: a refused one changes neither
         return on_twist
 
     def _twist_frame(self, frame_id):

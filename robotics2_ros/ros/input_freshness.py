@@ -101,6 +101,10 @@ class InputFreshness:
         """Whether a stale input holds the whole command."""
         return self.policy == 'halt'
 
+    def forget(self, index: int) -> None:
+        """Make input ``index`` count as never published (its value means nothing any more)."""
+        self.inputs[index] = TimedInput(self.inputs[index].name)
+
     def receive(self, index: int, value, mono: float, now_ns: int,
                 stamp_ns: Optional[int] = None) -> Optional[float]:
         """Record ``value`` for input ``index``; return its stamp age [s] if already stale.

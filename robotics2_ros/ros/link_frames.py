@@ -49,6 +49,9 @@ def read_pose(pose, what: str) -> tuple:
     p, o = pose.position, pose.orientation
     position = read_finite((p.x, p.y, p.z), f'{what} position')
     quat = read_finite((o.x, o.y, o.z, o.w), f'{what} orientation')
+    # Scaled first: the norm of (0, 0, 1e200, 1e200) would overflow to inf.
+    largest = float(np.abs(quat).max())
+    quat = quat / largest if largest > 0.0 else quat
     norm = float(np.linalg.norm(quat))
     if norm < 1e-9:
         raise InputError(f'{what} orientation is the zero quaternion')

@@ -149,6 +149,17 @@ def load_chain(xml: str, base_link: str = '', tip_link: str = '') -> UrdfChain:
     children = {link: [] for link in links}
     for joint in joints.values():
         children[joint.parent].append(joint)
+    # One parent per link and one root: a link the root does not reach lies on a cycle.
+    reached, todo = {roots[0]}, [roots[0]]
+    while todo:
+        for joint in children[todo.pop()]:
+            if joint.child not in reached:
+                reached.add(joint.child)
+                todo.append(joint.child)
+    if len(reached) != len(links):
+        cut = sorted(set(links) - reached)
+        raise UrdfError(f'links {cut} are not below the root link {roots[0]!r}: their joints '
+                        'form a cycle')
     base = base_link or roots[0]
     if base not in children:
         raise UrdfError(f'base_link {base!r} is not a link of the description')
