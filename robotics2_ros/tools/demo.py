@@ -35,7 +35,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
-from std_msgs.msg import Float64, Float64MultiArray, String, UInt8MultiArray
+from std_msgs.msg import Float64MultiArray, String, UInt8MultiArray
 from std_srvs.srv import Trigger
 
 from robotics2_ros.tools import limits_demo, urdf_demo
@@ -122,16 +122,7 @@ class DemoNode(Node):
                                  lambda m: setattr(self, 'commands', list(m.data)), 10)
         self.create_subscription(Float64MultiArray, f'{NS_RP}/constraint_state',
                                  lambda m: setattr(self, 'constraint', list(m.data)), 10)
-        #: When the RP player's first reference came: its profile's time 0 [monotonic s].
-        self.rp_started = None
-        self.create_subscription(Float64, f'{NS_RP}/contact_force_desired',
-                                 self._on_rp_reference, 10)
         self.reset_client = self.create_client(Trigger, f'{NS_3R}/arm_simulator/reset')
-
-
-    def _on_rp_reference(self, _msg):
-        if self.rp_started is None:
-            self.rp_started = time.monotonic()
 
 
 class Demo:
@@ -142,6 +133,7 @@ class Demo:
         self.output = Path(options.output).resolve() if options.output else None
         self.methods = [m.strip() for m in options.methods.split(',') if m.strip()]
         self.rp_duration = None  # s, the RP profile's length (None: no RP part)
+        self.rp_started = 0.0  # monotonic [s], about when the RP players start
         self.procs = []
         self.t0 = time.monotonic()
         self.segment = 'starting'
@@ -316,12 +308,18 @@ class Demo:
                        'rp_hybrid_controller to subscribe to its desired values')
         for part in rp_parts:
             # Plays until the demo stops it (its last segment is held), zeros on Ctrl-C.
+            # It starts once the recorder subscribes too, so that the bag holds the whole
+            # profile (under load the recorder matched 2.4 s late, and the first plateau, the
+            # one graded at -5 N, was mostly missing).
             self._start('scenario', self.options.scenario, '--part', part, '--duration',
-                        '86400', tag=f'scenario_{part}')
+                        '86400', '--subscribers', '2', '--wait', '30',
+                        tag=f'scenario_{part}')
         self.rp_duration = max((scenario.parts[part].duration for part in rp_parts),
                                default=None)
         self._wait(lambda: all(self._recorder_has(t) for t in wanted), 30.0,
                    'the recorder to subscribe to every topic of the suite')
+        # The RP players start within their settle time (0.5 s) of this: their profile's 0.
+        self.rp_started = time.monotonic()
         self._wait(self.node.player.ready, 30.0, 'the 3R nodes to subscribe to the player')
         self._wait(lambda: all(self._node_has(f'{NS_3R}/{t}', 'task_priority_controller')
                                for t in ('ee_velocity_desired',
@@ -403,10 +401,9 @@ class Demo:
         # The RP part too, once its profile has played: its force is graded on its last
         # plateau, which ten more loops on two cores would starve (7 mN off 7.5 N seen in CI).
         if self.rp_duration is not None:
-            node = self.node
-            self._wait(lambda: node.rp_started is not None
-                       and time.monotonic() > node.rp_started + self.rp_duration + 0.5,
-                       self.rp_duration + 30.0, 'the RP profile to play out')
+            # Its start (rp_started) is known to the player's settle time: a second's margin.
+            self._spin_for(max(0.0, self.rp_started + self.rp_duration + 1.0
+                               - time.monotonic()))
             self._stop_namespace('/scenario')
             self._stop_namespace(NS_RP)
         try:

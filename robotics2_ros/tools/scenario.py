@@ -71,6 +71,10 @@ def parse_args(argv):
     parser.add_argument('--wait', type=float, default=10.0,
                         help='wait up to this long [s] for subscribers before starting '
                         '(default 10; 0: start at once)')
+    parser.add_argument('--subscribers', type=int, default=1,
+                        help='start once every command topic has this many subscribers '
+                        '(default 1; 2: the controller and a recorder, so that the bag holds '
+                        'the whole profile)')
     return parser.parse_args(argv)
 
 
@@ -140,9 +144,10 @@ class ProfilePublisher:
         """True between ``start`` and the end of the play."""
         return self.t0 is not None
 
-    def ready(self) -> bool:
-        """Tell whether every command topic has a subscriber and references can start."""
-        connected = all(p.get_subscription_count() > 0 for k, p in self.pubs.items()
+    def ready(self, subscribers: int = 1) -> bool:
+        """Tell whether every command topic has ``subscribers`` and references can start."""
+        connected = all(p.get_subscription_count() >= subscribers
+                        for k, p in self.pubs.items()
                         if k in ('v', 'ydot', 'effort', 'line_velocity', 'contact_force',
                                  'line_position'))
         refs = 'p_ref' not in self.pubs or (self.latest_p is not None
@@ -256,6 +261,7 @@ class ScenarioPlayer(Node):
         rate = options.rate if options.rate is not None else self.scenario.rate_hz
         self.player = ProfilePublisher(self, parts, 1.0 / rate)
         self.wait_deadline = time.monotonic() + options.wait
+        self.subscribers = max(1, options.subscribers)
         self.ready_since = None
         self.t_start = None
         self.started = False
@@ -269,7 +275,7 @@ class ScenarioPlayer(Node):
     def _on_tick(self):
         now = time.monotonic()
         if not self.started:
-            if self.player.ready():
+            if self.player.ready(self.subscribers):
                 self.ready_since = self.ready_since or now
             if self.ready_since is None or now - self.ready_since < self.SETTLE:
                 if now < self.wait_deadline:
