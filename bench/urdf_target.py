@@ -84,14 +84,12 @@ def add_panda_target(driver, label, namespace, cycle, expected):
 
 def panda_process(log_dir: Path, namespace: str, label: str = 'controller_panda'):
     """Start the installed task_priority_controller on the Panda (params file in ``log_dir``)."""
-    indented = '\n'.join('      ' + line for line in panda_urdf().splitlines())
-    params = log_dir / 'controller_panda.yaml'
-    params.write_text(
-        '/**:\n  ros__parameters:\n    arm_model: urdf\n'
-        f'    tip_link: {TIP}\n    tasks: [tool, rest]\n'
-        '    tool: {type: pose, desired_topic: tool_twist}\n'
-        f'    rest: {{type: posture, gain: {POSTURE_GAIN}, '
-        f'reference_positions: {READY.tolist()}}}\n'
-        f'    robot_description: |\n{indented}\n')
+    from robotics2_ros.tools.urdf_demo import write_params_file
+    params = write_params_file({
+        'arm_model': 'urdf', 'tip_link': TIP, 'tasks': ['tool', 'rest'],
+        'tool.type': 'pose', 'tool.desired_topic': 'tool_twist',
+        'rest.type': 'posture', 'rest.gain': POSTURE_GAIN,
+        'rest.reference_positions': READY.tolist(), 'robot_description': panda_urdf(),
+    }, log_dir / 'controller_panda.yaml')
     return project_process('task_priority_controller', log_dir, namespace=namespace,
                            args=['--ros-args', '--params-file', str(params)], label=label)

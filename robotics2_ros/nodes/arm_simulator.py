@@ -46,7 +46,7 @@ from robotics2_ros.ros.runtime import (
 from robotics2_ros.ros.urdf_generator import planar_arm_urdf
 from robotics2_ros.ros.urdf_model import parse_tree, UrdfChain
 from robotics2_ros.ros.visualization import (
-    chain_markers, marker_specs, MarkerGate, publish_robot_description)
+    marker_specs, MarkerGate, publish_robot_description, serial_arm_markers)
 
 QOS_DEPTH = 10
 #: Period of the limit diagnostics besides their changes [s] (URDF mode).
@@ -284,8 +284,9 @@ class ArmSimulator(Node):
         chain = self.arm.chain
         origins = chain.arm.kinematics(self.q, chain.links, checked=True,
                                        jacobians=False).positions
-        self.pub_markers.publish(chain_markers(
-            [origins[link] for link in chain.links], stamp, chain.base_link))
+        # The kinematics node's drawing of the chain, without task frames (the plant has none).
+        self.pub_markers.publish(serial_arm_markers(
+            [origins[link] for link in chain.links], (), 0, stamp, chain.base_link))
 
     def _publish_diagnostics(self):
         if self.arm is None:

@@ -124,26 +124,6 @@ def planar_arm_markers(points, level, reference, stamp, frame_id, ns='arm3r'):
     return MarkerArray(markers=[links, joints, target])
 
 
-def chain_markers(points, stamp, frame_id, ns='chain'):
-    """MarkerArray of a serial chain: id 0 LINE_STRIP and id 1 SPHERE_LIST through the links.
-
-    Args:
-        points: the chain links' origins [m], base to tip, shape (k, 3), in ``frame_id``
-            (``SerialArm.kinematics`` positions, base_link axes).
-        stamp: builtin_interfaces/Time of the joint_states drawn.
-        frame_id: frame of the points (the chain's base_link).
-        ns: marker namespace.
-
-    """
-    colour = LEVEL_COLOURS[0]
-    links = _marker(stamp, frame_id, ns, 0, Marker.LINE_STRIP, colour, (LINE_WIDTH, 0.0, 0.0))
-    links.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in points]
-    joints = _marker(stamp, frame_id, ns, 1, Marker.SPHERE_LIST, (0.1, 0.1, 0.1, 1.0),
-                     (JOINT_DIAMETER,) * 3)
-    joints.points = list(links.points)
-    return MarkerArray(markers=[links, joints])
-
-
 def serial_arm_markers(points, frames, level, stamp, frame_id, ns='serial_arm'):
     """MarkerArray of a URDF arm's chain and its task frames.
 
