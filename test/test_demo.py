@@ -338,7 +338,9 @@ def test_demo_rp_segment_slides_along_the_line_and_back_pressing_as_asked(demo_r
     summary = json.loads((out / 'summary.json').read_text())['rp_tracking']
     assert summary['graded'] > 50
     # Issue 16's bounds, on the samples the summary grades (references steady, no input stale,
-    # no interruption of the loop near them).
+    # no interruption of the loop near them, the loop closed on schedule: a tick that applied
+    # an older answer, or integrated off the period, shows the drift of those steps, 5.6e-3 N
+    # seen in CI).
     assert summary['max_force_error'] <= 5e-3, summary
     assert summary['max_line_velocity_error'] <= 5e-3, summary
     assert 'RP hybrid control' in (out / 'summary.md').read_text()
@@ -633,6 +635,33 @@ def test_rp_tracking_grades_steady_references_and_leaves_out_interruptions():
     assert clean.max_force_error == pytest.approx(0.01)
     unaware = rp_tracking(records, [])
     assert unaware.max_force_error == pytest.approx(5.0)  # the check can fail
+
+
+def test_rp_tracking_grades_the_force_at_the_tick_that_applied_the_answer_on_schedule():
+    from robotics2_ros.tools.demo_summary import rp_tracking, RPTick
+    # 3 s of ticks every 10 ms; answer k (to tick k) has a distinct effort, and tick k + 1
+    # applies it and reports lambda = lambda_d, except: tick 150 applied answer 148's effort
+    # (two ticks late) and reports 7 mN off; tick 200 came 5 ms late (12 ms of drift) and
+    # reports 4 mN off; answer 250 was never applied (lost): tick 251 applied answer 249's.
+    lam_d, records, ticks = -5.0, [], []
+    for k in range(300):
+        stamp = 100.0 + 0.01 * k + (0.005 if k == 200 else 0.0)
+        records.append((stamp + 0.002, {
+            'ydot': 0.1, 'ydot_desired': 0.1, 'lambda_desired': lam_d, 'y_reference': math.nan,
+            'lambda_measured': lam_d + 1.0,  # what the controller had: not graded with ticks
+            'status': 0.0, 'tau1': 0.01 * k, 'f2': 1.0, 'stamp': stamp}))
+        source = {150: 148, 251: 249}.get(k, k - 1)
+        lam = lam_d + {150: 7e-3, 200: 4e-3, 251: 2e-3}.get(k, 0.0)
+        ticks.append(RPTick(stamp, (0.01 * source, 1.0), lam))
+    graded = rp_tracking(records, [], ticks=ticks)
+    # Answers 149 (tick 150 applied an older one), 199 (tick 200 off the period), 200 (the
+    # interval after tick 200 is 5 ms), 250 (lost) and 299 (no next tick).
+    assert graded.off_schedule == 5, graded
+    assert graded.max_force_error < 1e-12, graded
+    assert graded.graded == 300 - 50 - 5
+    unaware = rp_tracking(records, [])  # the check can fail: the controller's own lambda
+    assert unaware.max_force_error == pytest.approx(1.0)
+    assert unaware.off_schedule == 0
 
 
 def test_rp_tracking_leaves_out_samples_answered_while_an_input_was_stale():

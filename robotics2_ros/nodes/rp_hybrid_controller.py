@@ -78,9 +78,11 @@ INPUT_DEPTH = 1
 HALTED = 'halted'
 #: Entries of ``hybrid_control_state``; NaN marks an absent one (no fresh position reference
 #: or measured lambda). ``status``: 0 ok, 1 saturated, 2 held at zero, 3 halted (a stale input).
+#: ``stamp``: the header stamp of the joint_states answered (``sec + 1e-9 nanosec`` [s], as in
+#: rp_simulator's constraint_state), so a bag pairs each answer with the tick that applied it.
 STATE_LABELS = ('y', 'ydot', 'y_reference', 'ydot_desired', 'y_error', 'ydot_error',
                 'lambda_desired', 'lambda_command', 'lambda_measured', 'force_integral',
-                'tau1', 'f2', 'status')
+                'tau1', 'f2', 'status', 'stamp')
 STATUS_CODES = {'ok': 0.0, SATURATED: 1.0, HELD: 2.0, HALTED: 3.0}
 #: The inputs judged by the freshness rule, in this order.
 INPUTS = ('line_velocity_desired', 'line_position_reference', 'contact_force_desired',
@@ -371,8 +373,8 @@ class RPHybridController(Node):
             y, ydot, nan if y_r is None else y_r, v_d,
             nan if y_r is None else y_r - y, v_d - ydot, lam_d,
             command.lambda_command, nan if lam_m is None else lam_m, command.force_integral,
-            command.effort[0], command.effort[1], STATUS_CODES[status]),
-            STATE_LABELS))
+            command.effort[0], command.effort[1], STATUS_CODES[status],
+            nan if self.last_plant[0] is None else self.last_plant[0]), STATE_LABELS))
 
     def _on_watchdog(self):
         now = time.monotonic()

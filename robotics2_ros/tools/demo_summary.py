@@ -78,6 +78,11 @@ RP_INPUTS = ('line_velocity_desired', 'line_position_reference', 'contact_force_
              'constraint_state')
 #: rp_hybrid_controller's ``command_timeout`` when the run does not say (its default) [s].
 RP_COMMAND_TIMEOUT = 0.1
+#: A simulator tick is on schedule when its stamp follows the previous tick's by the median
+#: interval within this fraction of it.  The controller predicts the state one median interval
+#: ahead; a tick that integrated longer or shorter reports the force a few steps off the
+#: prediction (about 7e-3 N per 10 ms of the demo's slide, measured), as a late effort does.
+RP_SCHEDULE_TOLERANCE = 0.25
 
 
 @dataclass
@@ -93,6 +98,12 @@ class RPTracking:
     stalled) or after a sample answered while an input was stale (``stale``: judged from the
     recorded inputs, see ``rp_tracking``). The value of y_r is left out of "still": a position
     reference moves with v_d. NaN: nothing graded.
+
+    Given the simulator's ticks, the force error of an answer is the plant's own: the lambda
+    of the next tick, under the effort that tick applied, against the answer's lambda_d; and
+    it is graded only where the loop closed on schedule (``off_schedule`` counts the others):
+    that tick applied this answer's effort (not an older one: the answer came late, or was
+    lost) and followed the answered tick by the median interval (``RP_SCHEDULE_TOLERANCE``).
     """
 
     samples: int = 0
@@ -104,6 +115,26 @@ class RPTracking:
     held: int = 0
     interruptions: int = 0
     stale: int = 0
+    off_schedule: int = 0
+
+
+@dataclass(frozen=True)
+class RPTick:
+    """One tick of rp_simulator: its joint_states and constraint_state, paired by stamp."""
+
+    stamp: float   # header stamp of the joint_states, sec + 1e-9 nanosec [s]
+    effort: tuple  # the effort (tau1 [N m], f2 [N]) applied over the tick
+    lam: float     # lambda [N] at the tick's state under that effort (NaN: not recorded)
+
+
+def _next_ticks(ticks: Sequence[RPTick]) -> Dict[float, tuple]:
+    """Return {stamp: (the next tick, whether it came on schedule)} of ticks in order."""
+    if len(ticks) < 3:
+        return {}
+    intervals = np.diff([tick.stamp for tick in ticks])
+    period = float(np.median(intervals))
+    return {a.stamp: (b, abs(d - period) <= RP_SCHEDULE_TOLERANCE * period)
+            for a, b, d in zip(ticks, ticks[1:], intervals)}
 
 
 def _stale_at(t: float, inputs: Dict[str, np.ndarray], timeout: float) -> bool:
@@ -122,7 +153,8 @@ def _stale_at(t: float, inputs: Dict[str, np.ndarray], timeout: float) -> bool:
 
 def rp_tracking(records: Sequence[tuple], zero_effort_times: Sequence[float] = (),
                 inputs: Optional[Dict[str, Sequence[float]]] = None,
-                timeout: float = RP_COMMAND_TIMEOUT) -> RPTracking:
+                timeout: float = RP_COMMAND_TIMEOUT,
+                ticks: Sequence[RPTick] = ()) -> RPTracking:
     """Return the ``RPTracking`` of (t [s], labelled hybrid_control_state data) pairs.
 
     Args:
@@ -134,9 +166,13 @@ def rp_tracking(records: Sequence[tuple], zero_effort_times: Sequence[float] = (
             before it has not been recorded for ``timeout`` (less a margin). An input never
             recorded before a sample counts as absent, not stale, as the controller counts it.
         timeout: the controller's ``command_timeout`` [s].
+        ticks: the simulator's ticks in order (``RPTick``); with them, and a ``stamp`` in the
+            records (the answered joint_states'), the force is graded at the next tick (see
+            ``RPTracking``); without, on the record's ``lambda_measured``.
 
     """
     out = RPTracking()
+    following = _next_ticks(ticks)
     force, velocity = [], []
     last_refs, since = None, -math.inf
     zeros = np.asarray(zero_effort_times, dtype=float)
@@ -170,6 +206,13 @@ def rp_tracking(records: Sequence[tuple], zero_effort_times: Sequence[float] = (
             continue
         lam, lam_d = values.get('lambda_measured', math.nan), values.get('lambda_desired')
         ydot, v_d = values.get('ydot', math.nan), values.get('ydot_desired')
+        if following and 'stamp' in values:
+            tick, on_time = following.get(values.get('stamp'), (None, False))
+            if (tick is None or not on_time
+                    or tick.effort != (values.get('tau1'), values.get('f2'))):
+                out.off_schedule += 1
+                continue
+            lam = tick.lam
         if lam_d is None or v_d is None or math.isnan(lam) or math.isnan(ydot):
             continue
         force.append(lam - lam_d)
@@ -214,12 +257,13 @@ class DemoSummary:
             rows += ['', '| RP hybrid control | samples | graded (references steady '
                      f'{RP_SETTLE_S:g} s) | max abs(lambda - lambda_d) [N] | rms [N] | '
                      'max abs(ydot - v_d) [m/s] | saturated | held | interruptions | '
-                     'stale |',
-                     '|---|---|---|---|---|---|---|---|---|---|',
+                     'stale | off schedule |',
+                     '|---|---|---|---|---|---|---|---|---|---|---|',
                      f'| rp_hybrid_controller | {tracking.samples} | {tracking.graded} | '
                      f'{tracking.max_force_error:.2e} | {tracking.rms_force_error:.2e} | '
                      f'{tracking.max_line_velocity_error:.2e} | {tracking.saturated} | '
-                     f'{tracking.held} | {tracking.interruptions} | {tracking.stale} |']
+                     f'{tracking.held} | {tracking.interruptions} | {tracking.stale} | '
+                     f'{tracking.off_schedule} |']
         return '\n'.join(rows)
 
     def to_json(self) -> str:
@@ -312,6 +356,7 @@ def summarize(records, ns_3r: str = '/arm3r', ns_rp: str = '/rp',
     spans = []  # (segment stats, first t [s], last t [s])
     hybrid = []  # (t [s], {label: value}) of the RP hybrid controller
     rp_zero_effort = []  # receive times [s] of RP joint_states reporting zero applied effort
+    rp_ticks, rp_lambda = [], {}  # (stamp [s], effort) of RP joint_states; {stamp: lambda}
     rp_inputs = {}  # receive times [s] of each input of the hybrid controller
     rp_input_topics = {f'{ns_rp}/{name}': name for name in RP_INPUTS}
     for topic, _msgtype, t_ns, msg in records:
@@ -332,9 +377,13 @@ def summarize(records, ns_3r: str = '/arm3r', ns_rp: str = '/rp',
             summary.rp_max_abs_h = max(summary.rp_max_abs_h, abs(h))
             summary.rp_max_abs_a_qdot = max(summary.rp_max_abs_a_qdot, abs(a_qdot))
             summary.rp_max_abs_lambda = max(summary.rp_max_abs_lambda, abs(lam))
+            if len(msg.data) > 4:
+                rp_lambda[msg.data[4]] = lam
         elif topic == f'{ns_rp}/joint_states':
             if len(msg.effort) and not any(msg.effort):
                 rp_zero_effort.append(t)
+            rp_ticks.append((msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec,
+                             tuple(float(v) for v in msg.effort)))
         elif topic == f'{ns_rp}/hybrid_control_state':
             labels = msg.layout.dim[0].label.split(',') if msg.layout.dim else []
             hybrid.append((t, dict(zip(labels, msg.data))))
@@ -366,8 +415,10 @@ def summarize(records, ns_3r: str = '/arm3r', ns_rp: str = '/rp',
     if not any(feedback_gains):
         _grade(spans, states, commands, v_desired, ydot_desired, geometry)
     if hybrid:
+        ticks = [RPTick(stamp, effort, rp_lambda.get(stamp, math.nan))
+                 for stamp, effort in sorted(rp_ticks)]
         summary.rp_tracking = rp_tracking(hybrid, rp_zero_effort, rp_inputs,
-                                          rp_command_timeout)
+                                          rp_command_timeout, ticks)
     return summary
 
 
