@@ -37,8 +37,9 @@ ROSDEP_KEYS = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml',
 # pip only: rosbags has no rosdep key; Pinocchio's pip wheel `pin` is not the rosdep
 # `pinocchio` package (a ROS build of the C++ library); mcap and mcap_ros2 (PyPI mcap,
 # mcap-ros2-support: the mcap project's reader, a test oracle for the bags) have none either.
-# eigenpy is Pinocchio's numpy-Eigen binding, installed with pin (requirements.txt).
-NO_ROSDEP_KEY = {'rosbags', 'pinocchio', 'eigenpy', 'mcap', 'mcap_ros2'}
+# eigenpy is Pinocchio's numpy-Eigen binding, installed with pin (requirements.txt); mujoco
+# (PyPI mujoco, the tests' dynamics oracle) has no rosdep key either.
+NO_ROSDEP_KEY = {'rosbags', 'pinocchio', 'eigenpy', 'mcap', 'mcap_ros2', 'mujoco'}
 # The tests' own helper modules (test/*.py imported by name).
 TEST_HELPERS = {p.stem for p in (REPO / 'test').glob('*.py')}
 

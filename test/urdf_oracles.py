@@ -106,3 +106,61 @@ def textbook_task_priority(jacobians, velocities) -> np.ndarray:
         qdot = qdot + pinv @ (vel - jac @ qdot)
         projector = projector - pinv @ jp
     return qdot
+
+
+class MujocoArm:
+    """A URDF loaded by MuJoCo (no Pinocchio): the dynamics oracle of the chain's joints.
+
+    ``fusestatic`` and ``balanceinertia`` off keep every link a body with the URDF's inertia
+    (then M and the bias forces equal a rigid-body recursion's on the same inertias); visuals
+    and collisions are dropped (no meshes needed).  Joints of the description outside
+    ``joints`` stay at 0 with zero velocity.  Gravity: MuJoCo's default (0, 0, -9.81) in the
+    root frame unless ``gravity`` is given.
+    """
+
+    def __init__(self, xml: str, joints, gravity=(0.0, 0.0, -9.81)):
+        import re
+
+        import mujoco
+        self.mj = mujoco
+        xml = re.sub(r'<visual>.*?</visual>', '', xml, flags=re.S)
+        xml = re.sub(r'<collision>.*?</collision>', '', xml, flags=re.S)
+        xml = re.sub(r'(<robot[^>]*>)', r'\1<mujoco><compiler fusestatic="false" '
+                     r'balanceinertia="false" discardvisual="true"/></mujoco>', xml, count=1)
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.model.opt.gravity[:] = gravity
+        self.data = mujoco.MjData(self.model)
+        self.dofs = np.array([self.model.joint(name).dofadr[0] for name in joints])
+        self.qpos = np.array([self.model.joint(name).qposadr[0] for name in joints])
+
+    def _set(self, q, v):
+        self.data.qpos[:] = 0.0
+        self.data.qvel[:] = 0.0
+        self.data.qpos[self.qpos] = q
+        self.data.qvel[self.dofs] = v
+        self.mj.mj_forward(self.model, self.data)
+
+    def dynamics(self, q, v):
+        """Return (M (n, n), bias c + g (n,)) of the chain's joints."""
+        self._set(q, v)
+        full = np.zeros((self.model.nv, self.model.nv))
+        self.mj.mj_fullM(self.model, self.data, full)
+        return full[np.ix_(self.dofs, self.dofs)], self.data.qfrc_bias[self.dofs].copy()
+
+    def point(self, body, q, v):
+        """Return (position (3,), linear Jacobian (3, n), Jdot v (3,)) of a body's origin."""
+        self._set(q, v)
+        bid = self.model.body(body).id
+        jacp = np.zeros((3, self.model.nv))
+        jdot = np.zeros((3, self.model.nv))
+        self.mj.mj_jacBody(self.model, self.data, jacp, None, bid)
+        self.mj.mj_jacDot(self.model, self.data, jdot, None, self.data.xpos[bid], bid)
+        return (self.data.xpos[bid].copy(), jacp[:, self.dofs],
+                jdot[:, self.dofs] @ np.asarray(v, float))
+
+    def energy(self, q, v):
+        """Return T + U [J]: 1/2 v^T M v and -sum m g . c over the bodies (root origin 0)."""
+        mass, _ = self.dynamics(q, v)
+        potential = -float(np.sum(self.model.body_mass[:, None] * self.data.xipos
+                                  * self.model.opt.gravity))
+        return 0.5 * float(v @ mass @ v) + potential
