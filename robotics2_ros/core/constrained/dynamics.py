@@ -20,25 +20,26 @@ any n and m.  ``solve_constrained`` is the one evaluation of it; the terms come 
 and ``r = 0`` is the ``B``-orthogonal projection of a velocity onto ``A qdot = 0``.
 """
 
-from dataclasses import dataclass
-from typing import Optional, Tuple
+import math
+from typing import NamedTuple, Optional, Tuple
 
 import numpy as np
 
 #: ``A B^-1 A^T`` with a reciprocal condition number below this is singular: the constraint
 #: rows are (nearly) dependent at this state, or the link cannot move across the surface.
 MIN_RCOND = 1e-12
-#: A one-row ``A`` with every entry below this is zero (the link cannot move across the plane).
-MIN_ROW_NORM = 1e-12
+#: A one-row ``A B^-1 A^T`` at or below this is zero: the link cannot move across the plane.
+MIN_SCHUR = 1e-300
 
 
 class ConstraintSingularError(ValueError):
     """``A B^-1 A^T`` is singular (the rows dependent, or the link stuck normal to them)."""
 
 
-@dataclass(frozen=True)
-class ConstrainedTerms:
+class ConstrainedTerms(NamedTuple):
     """A model's terms at one state (units of the joints: rad or m; N m or N).
+
+    A named tuple, not a dataclass: the integrator builds four per step.
 
     Attributes:
         inverse_inertia: ``B(q)^-1`` (n, n), symmetric positive definite.
@@ -77,22 +78,25 @@ def solve_constrained(inverse_inertia: np.ndarray, force: Optional[np.ndarray],
     """
     if free is None:
         free = inverse_inertia @ force
-    weighted = inverse_inertia @ jacobian.T
-    schur = jacobian @ weighted
-    if schur.shape == (1, 1):
-        s = float(schur[0, 0])
+    if jacobian.shape[0] == 1:
+        # One row (a plane): vectors and a scalar, a third of the matrix version's cost.
+        row = jacobian[0]
+        weighted = inverse_inertia @ row
+        s = float(row @ weighted)
         # s >= |A|^2 / lambda_max(B) > 0 for any non-zero row: only A = 0 makes it vanish.
-        if not (np.abs(jacobian).max() > MIN_ROW_NORM and s > 0.0 and np.isfinite(s)):
+        if not MIN_SCHUR < s < math.inf:
             raise ConstraintSingularError(
                 f'A = {jacobian.tolist()}: the constrained link cannot move across the surface')
-        lam = (target - jacobian @ free) / s
-    else:
-        rcond = 1.0 / np.linalg.cond(schur)
-        if not rcond >= MIN_RCOND:
-            raise ConstraintSingularError(
-                f'A B^-1 A^T is singular (reciprocal condition number {rcond:.3e}): the '
-                'constrained link cannot move across the surface along every row')
-        lam = np.linalg.solve(schur, target - jacobian @ free)
+        lam = (float(target[0]) - float(row @ free)) / s
+        return free + weighted * lam, np.array([lam])
+    weighted = inverse_inertia @ jacobian.T
+    schur = jacobian @ weighted
+    rcond = 1.0 / np.linalg.cond(schur)
+    if not rcond >= MIN_RCOND:
+        raise ConstraintSingularError(
+            f'A B^-1 A^T is singular (reciprocal condition number {rcond:.3e}): the '
+            'constrained link cannot move across the surface along every row')
+    lam = np.linalg.solve(schur, target - jacobian @ free)
     return free + weighted @ lam, lam
 
 
