@@ -161,7 +161,7 @@ def step_figure(quick):
             1 for q, v in states if integrator.step(q, v, zero)),
         'ours: one acceleration': lambda: sum(
             1 for q, v in states if constrained_acceleration(model.terms(q, v), zero)),
-        "Pinocchio KKT: RK4 step": lambda: sum(1 for q, v in states if kkt_step(q, v)),
+        'Pinocchio KKT: RK4 step': lambda: sum(1 for q, v in states if kkt_step(q, v)),
         'Pinocchio KKT: one forwardDynamics': lambda: sum(
             1 for q, v in states if kkt_acceleration(q, v) is not None),
         'MuJoCo mj_step (unconstrained, Euler)': mujoco_steps,
@@ -174,7 +174,7 @@ def step_figure(quick):
     for name, values in samples.items():
         fig.measures.append(Measure(name, 'us', [s * 1e6 for s in values]))
     ours = Measure('ours', 's', samples['ours: RK4 step + projection'])
-    for other in ("Pinocchio KKT: RK4 step", 'MuJoCo mj_step (unconstrained, Euler)'):
+    for other in ('Pinocchio KKT: RK4 step', 'MuJoCo mj_step (unconstrained, Euler)'):
         theirs = Measure(other, 's', samples[other])
         fig.ratios.append(Ratio(f'ours: RK4 step + projection / {other}',
                                 ratio_of_medians(ours, theirs),

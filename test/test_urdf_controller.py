@@ -64,12 +64,19 @@ def twist(linear, angular=(0.0, 0.0, 0.0), frame_id=''):
     return msg
 
 
-def settle_on(probe, js_pub, js_msg, expected, timeout=15.0):
-    """Publish joint_states until the command equals ``expected``; return the last command."""
+def settle_on(probe, js_pub, js_msg, expected, timeout=15.0, inputs=()):
+    """Publish joint_states until the command equals ``expected``; return the last command.
+
+    ``inputs``: (publisher, message) pairs published again before each joint_states, as a
+    stream would: one message sent as a description arrives can come before the node's new
+    model serves it, or go stale on a loaded machine while the model loads.
+    """
     deadline = time.monotonic() + timeout
     command = None
     while time.monotonic() < deadline:
         probe.clear('joint_velocity_commands')
+        for pub, message in inputs:
+            pub.publish(message)
         js_pub.publish(js_msg)
         if probe.wait_for(lambda: probe.received('joint_velocity_commands'), 0.5):
             command = np.array(probe.received('joint_velocity_commands')[-1].data)
@@ -200,18 +207,20 @@ def test_kinova_with_continuous_joints_takes_its_description_from_the_topic(
     description = probe.node.create_publisher(String, 'robot_description', DESCRIPTION_QOS)
     description.publish(String(data=xml))
     v = np.array([0.01, 0.02, -0.01, 0.03, 0.0, -0.02])
-    hand.publish(twist(v[:3], v[3:]))
+    hand_twist = twist(v[:3], v[3:])
     fk = UrdfForwardKinematics(xml)
     jac = fk.jacobian('base', 'j2s6s200_link_6', KINOVA_JOINTS, q)
     expected = textbook_task_priority([jac], [v])
-    np.testing.assert_allclose(settle_on(probe, js, msg, expected), expected, atol=ATOL)
+    np.testing.assert_allclose(settle_on(probe, js, msg, expected, inputs=[(hand, hand_twist)]),
+                               expected, atol=ATOL)
 
     # A malformed description later: refused, named, and the arm keeps its model.
     description.publish(String(data='<robot name="broken"><link name="a"></robot>'))
     assert probe.wait_for(
         lambda: 'robot_description refused' in suite.log('task_priority_controller'), 10.0)
     assert 'previous model is kept' in suite.log('task_priority_controller')
-    np.testing.assert_allclose(settle_on(probe, js, msg, expected), expected, atol=ATOL)
+    np.testing.assert_allclose(settle_on(probe, js, msg, expected, inputs=[(hand, hand_twist)]),
+                               expected, atol=ATOL)
 
     # A valid description of another arm: the controller moves over to it (its joints, its
     # kinematics), task errors and all; the Kinova's joint_states are then not its own.

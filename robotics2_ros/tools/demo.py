@@ -386,6 +386,11 @@ class Demo:
               f'{limits_demo.LIMIT} rad): {duration:.1f} s')
         self.limits_node.playing = True
         self._spin_for(duration)
+        # On a loaded machine the loops starve and the arms reach the limit late: play on
+        # until both have held it a while (or PLAY_MAX_SECONDS), so the comparison exists.
+        deadline = time.monotonic() + limits_demo.PLAY_MAX_SECONDS - duration
+        while not self.limits_node.both_held_the_limit() and time.monotonic() < deadline:
+            self._spin_for(0.1)
         self.limits_node.playing = False
         self._spin_for(0.3)
         self.limits_done = True

@@ -16,6 +16,7 @@ from typing import Dict, List, Sequence
 import numpy as np
 from geometry_msgs.msg import TwistStamped
 from rclpy.node import Node
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from robotics2_ros.core.arms.planar import PlanarArm, relative_to_absolute
@@ -27,7 +28,13 @@ LOWER = -2.5                     # rad
 VELOCITY = (-0.15, 0.05)         # m/s, the desired end-effector velocity
 START = (0.2, 0.7, -1.5)         # rad, relative joint angles
 LINK_LENGTHS = (1.0, 1.0, 1.0)   # m, the default arm
-PLAY_SECONDS = 4.0               # s, how long the velocity is played
+PLAY_SECONDS = 4.0               # s, how long the velocity is played at least
+#: s, how long it is played at most: beyond PLAY_SECONDS while an arm has not yet been at the
+#: limit for AT_LIMIT_SECONDS (a loaded machine starves the loops and the arms get there late).
+PLAY_MAX_SECONDS = 12.0
+AT_LIMIT_SECONDS = 1.0
+#: rad, a joint2 above the limit less this is at it (for the table's ``at_limit_s`` too).
+AT_LIMIT_TOLERANCE = 1e-3
 #: The two controllers compared: name -> parameters beyond the joint limit.
 VARIANTS = {
     'sns': {'method': 'sns'},
@@ -72,7 +79,27 @@ class LimitsNode(Node):
                 TwistStamped, f'{namespace}/ee_velocity_desired', 10))
             self.rate_pubs.append(self.create_publisher(
                 Float64, f'{namespace}/second_link_height_rate_desired', 10))
+            self.create_subscription(JointState, joint_states_topic(name),
+                                     lambda msg, n=name: self._on_state(n, msg), 10)
+        #: Per variant, the time [s] its joint2 has been at the limit while playing (by the
+        #: joint_states stamps, the plant's clock).
+        self.at_limit = {name: 0.0 for name in VARIANTS}
+        self._last_stamp = {}
         self.create_timer(1.0 / rate_hz, self._tick)
+
+    def _on_state(self, name, msg):
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        last, self._last_stamp[name] = self._last_stamp.get(name), stamp
+        try:
+            position = msg.position[list(msg.name).index(LIMITED_JOINT)]
+        except (ValueError, IndexError):
+            return
+        if self.playing and last is not None and position > LIMIT - AT_LIMIT_TOLERANCE:
+            self.at_limit[name] += max(stamp - last, 0.0)
+
+    def both_held_the_limit(self) -> bool:
+        """Tell whether each arm has been at the limit for ``AT_LIMIT_SECONDS`` while playing."""
+        return all(t >= AT_LIMIT_SECONDS for t in self.at_limit.values())
 
     def ready(self) -> bool:
         """Tell whether both controllers subscribe to the desired velocity."""
@@ -135,7 +162,7 @@ def analyse(samples) -> LimitResult:
     direction = np.array(VELOCITY) / np.linalg.norm(VELOCITY)
     normal = np.array([-direction[1], direction[0]])
     rel = tip - tip[0]
-    near = joint > LIMIT - 1e-3
+    near = joint > LIMIT - AT_LIMIT_TOLERANCE
     dt = np.diff(t, prepend=t[0])
     return LimitResult(len(samples), float(joint.max()), float(max(0.0, joint.max() - LIMIT)),
                        float(dt[near].sum()), float(rel[-1] @ direction),
