@@ -231,3 +231,23 @@ def test_a_plane_out_of_reach_cannot_be_projected_onto(panda):
     model = SerialArmModel(chain.arm, TCP, plane((0.0, 0.0, 3.0), (0.0, 0.0, 1.0)))
     with pytest.raises(ProjectionError, match='cannot be put on the constraint'):
         ConstrainedIntegrator(model, 1e-3).project(PANDA_Q0, np.zeros(7))
+
+
+@pytest.mark.timeout(900)
+def test_panda_stays_on_its_plane_within_1e_12_over_600_s_headless(panda):
+    # Ten simulated minutes at 1 ms (600,000 RK4 steps and projections, about 2 minutes of
+    # wall time): zero effort, gravity, the free motion of figure 14.  |h| by MuJoCo's body
+    # position (the oracle) every 10 ms, and at the end by our model.
+    chain, mujoco_arm = panda
+    model = SerialArmModel(chain.arm, TCP, plane((0.5, 0.0, 0.3), (0.0, 0.0, 1.0)))
+    integrator = ConstrainedIntegrator(model, 1e-3)
+    q, v = integrator.project(PANDA_Q0, np.zeros(7))
+    zero = np.zeros(7)
+    worst = 0.0
+    for k in range(600_000):
+        q, v = integrator.step(q, v, zero)
+        if k % 10 == 9:
+            position, _, _ = mujoco_arm.point(TCP, q, v)
+            worst = max(worst, abs(position[2] - 0.3))
+    assert worst <= 1e-12, worst
+    assert abs(model.position_terms(q).residual[0]) <= 1e-12
