@@ -133,6 +133,20 @@ def test_the_rp_arm_urdf_on_its_line_is_the_rp_arm(q1, q2, dq1, dq2, u1, u2):
     assert abs(lam[0] - exact.multiplier) < 1e-9 * scale
 
 
+def test_the_general_integrator_on_the_rp_provider_follows_rp_integration():
+    # Two integrators of one arm: rp_integration's generated kernel (its projection keeps q1
+    # and sets q2 = k / cos q1) and the general RK4 with the B-weighted Newton projection.
+    from robotics2_ros.core.rp_integration import consistent_initial_state, RPIntegrator
+    start = consistent_initial_state(RP, 0.3, 0.5)
+    effort = (0.4, -1.5)
+    expected = np.array(RPIntegrator(RP, 1e-3).run(start, effort, 1000))
+    q, v = ConstrainedIntegrator(RPLineModel(RP), 1e-3).run(
+        np.array(start[:2]), np.array(start[2:]), np.array(effort), 1000)
+    # 1.1e-12 at q2dot = 7.4 m/s after the arm swung 1.6 rad under gravity and the effort.
+    assert np.abs(np.concatenate((q, v)) - expected).max() < 1e-12 * np.abs(expected).max()
+    assert abs(expected[0] - start[0]) > 0.1  # it moved
+
+
 # ----------------------------------------------------------------------- the Panda
 
 def random_states(count, seed=7):
