@@ -13,7 +13,10 @@ same limit on joint2 (``robotics2_ros.tools.limits_demo``).  Then (unless ``--no
 spatial part on real arms' URDFs (example-robot-data), five pairs under ``/urdf`` side by side:
 the Panda's pose with a posture below it, sns against clamping at panda_joint1's limit, and
 the UR5 through its wrist singularity with robust against task_priority
-(``robotics2_ros.tools.urdf_demo``).  At the end it stops everything
+(``robotics2_ros.tools.urdf_demo``).  Then (unless ``--no-wipe``) exercise 2 on a real arm:
+constrained_arm_simulator and hybrid_force_controller under ``/wipe``, the Panda's hand pressed
+on a table while it wipes a circle (``robotics2_ros.tools.wipe_demo``).  At the end it stops
+everything
 with Ctrl-C, reads the bag back, prints the summary table and
 writes summary.md/json and the plots into ``--output`` (default
 ``$ROS_HOME/robotics2_ros/demo/<date-time>``, ``ROS_HOME`` defaulting to ``~/.ros``: outside
@@ -38,7 +41,7 @@ from rclpy.utilities import remove_ros_args
 from std_msgs.msg import Float64MultiArray, String, UInt8MultiArray
 from std_srvs.srv import Trigger
 
-from robotics2_ros.tools import limits_demo, urdf_demo
+from robotics2_ros.tools import limits_demo, urdf_demo, wipe_demo
 from robotics2_ros.tools.demo_summary import RP_COMMAND_TIMEOUT, summarize
 from robotics2_ros.tools.processes import dds_environment, ManagedProcess, share_file
 from robotics2_ros.tools.cli import positive_float
@@ -94,6 +97,9 @@ def parse_args(argv):
     parser.add_argument('--no-urdf', action='store_true',
                         help='skip the URDF part (Panda and UR5 from example-robot-data, '
                         '/urdf/*)')
+    parser.add_argument('--no-wipe', action='store_true',
+                        help='skip the constrained part (the Panda presses on a table and '
+                        'wipes a circle, /wipe/*)')
     parser.add_argument('--methods', default=','.join(METHODS),
                         help='comma-separated controller methods to compare, in order '
                         f'(default {",".join(METHODS)})')
@@ -142,6 +148,8 @@ class Demo:
         self.limits_done = False
         self.urdf_node = None
         self.urdf_done = False
+        self.wipe_node = None
+        self.wipe_done = False
         self.stopped = []  # processes stopped on purpose before the end
         self.executor = None
         self._last_progress = 0.0
@@ -349,6 +357,8 @@ class Demo:
             self._limits()
         if not self.options.no_urdf:
             self._urdf()
+        if not self.options.no_wipe:
+            self._wipe()
 
     def _stop_namespace(self, prefix):
         """Stop the processes under ``prefix`` (or labelled so) on purpose: their part is done."""
@@ -451,6 +461,38 @@ class Demo:
         self._spin_for(0.4)
         self.urdf_done = True
 
+    def _wipe(self):
+        """Run the constrained part: the Panda presses on a table and wipes a circle."""
+        self.segment = 'wipe'
+        # Every part before has done its part: the two cores go to this one's 1 ms plant.
+        self.node.player.publish_zeros()
+        for prefix in (NS_3R, limits_demo.NS_LIMITS, urdf_demo.NS_URDF, '/scenario', NS_RP):
+            self._stop_namespace(prefix)
+        for executable, namespace, params in wipe_demo.processes():
+            tag = f'{namespace.strip("/")}_{executable}'
+            path = urdf_demo.write_params_file(params, self.resolve_output() / 'params' /
+                                               f'{tag}.yaml')
+            self._start(executable, namespace=namespace, params_file=path, tag=tag)
+        self.wipe_node = wipe_demo.WipeNode()
+        self.executor.add_node(self.wipe_node)
+        self._wait(self.wipe_node.ready, 60.0,
+                   'hybrid_force_controller to subscribe to its references')
+        ns = wipe_demo.NS_WIPE
+        self._wait(lambda: self._node_has(f'{ns}/joint_states', 'hybrid_force_controller')
+                   and self._node_has(f'{ns}/effort_commands', 'constrained_arm_simulator'),
+                   30.0, f'the plant and the controller in {ns} to connect')
+        self._wait(lambda: all(self._recorder_has(t) for t in wipe_demo.recorded_topics()),
+                   30.0, "the recorder to subscribe to the wipe part's topics")
+        duration = wipe_demo.play_seconds()
+        print(f'[demo] segment wipe (Panda on a table, {wipe_demo.FORCES[0]:g} N then '
+              f'{wipe_demo.FORCES[1]:g} N along a circle of {wipe_demo.RADIUS} m): '
+              f'{duration:.1f} s')
+        self.wipe_node.play(time.monotonic())
+        self._spin_for(duration)
+        self.wipe_node.stop()
+        self._spin_for(0.3)
+        self.wipe_done = True
+
     def _shutdown(self, code):
         print('[demo] stopping the suite')
         # Players and the suite first, the recorder last so that it sees everything.
@@ -462,7 +504,7 @@ class Demo:
                 print(f'[demo] {proc.label} exited {exit_code}; see {proc.log_path}',
                       file=sys.stderr)
                 code = 1
-        for extra in (self.limits_node, self.urdf_node):
+        for extra in (self.limits_node, self.urdf_node, self.wipe_node):
             if extra is not None:
                 self.executor.remove_node(extra)
                 extra.destroy_node()
@@ -497,6 +539,14 @@ class Demo:
             results = urdf_demo.analyse(urdf_samples)
             table += '\n\n' + urdf_demo.table(results)
             (self.output / 'urdf.json').write_text(json.dumps(results, indent=2) + '\n')
+        wipe = None
+        if self.wipe_done:
+            names = wipe_demo.chain().joint_names
+            wipe = wipe_demo.samples_from_bag(read_bag(self.bag, wipe_demo.recorded_topics()),
+                                              names)
+            wipe_results = wipe_demo.analyse(wipe)
+            table += '\n\n' + wipe_demo.table(wipe_results)
+            (self.output / 'wipe.json').write_text(json.dumps(wipe_results, indent=2) + '\n')
         (self.output / 'summary.md').write_text(
             f'# Demo summary: scenario {self.options.scenario}\n\n{table}\n')
         (self.output / 'summary.json').write_text(summary.to_json())
@@ -512,6 +562,9 @@ class Demo:
             if urdf_samples is not None:
                 paths.append(self.output / 'plots' / 'urdf_arms.png')
                 urdf_demo.plot(urdf_samples, paths[-1])
+            if wipe is not None:
+                paths.append(self.output / 'plots' / 'wipe.png')
+                wipe_demo.plot(wipe, wipe_results, paths[-1])
             for path in paths:
                 print(f'[demo] plot:    {path}')
         return 0
