@@ -6,8 +6,9 @@ The plant is ``models.SerialArmModel``'s constrained dynamics (SI units, base_li
 
 with ``A = N J_v`` (``N`` the constraint's orthonormal rows, ``J_v`` the link's linear
 Jacobian) and ``lambda`` (m,) [N] the force of the surface on the link along each row: on a
-plane, ``lambda > 0`` pushes the link along ``+normal`` (the RP arm's sign, ``rp_hybrid_control``:
-pressing the hand down on a table whose normal points up is ``lambda_d < 0``).
+plane, ``lambda > 0`` pushes the link along ``+normal`` (the RP arm's sign, ``rp_hybrid_control``,
+where the arm presses towards ``+normal`` and pressing is ``lambda < 0``; a hand pressing down on a
+table whose normal points up is pushed along ``+normal``: ``lambda_d > 0``).
 
 The law (derivation and proof in ``docs/hybrid-control.md``) chooses the joint acceleration::
 
@@ -308,7 +309,7 @@ class HybridForceLaw:
 
         Never raises: malformed or non-finite input gives ``HELD``.
         """
-        s, m, n = self.settings, self.size, self.model.num_joints
+        m, n = self.size, self.model.num_joints
         integral = np.zeros(m)
         try:
             if force_integral is not None:
