@@ -20,6 +20,7 @@ from robotics2_ros.ros.parameter_sources import (
     base_name, Section, stray_sections, wildcard_only_names)
 from robotics2_ros.ros.rp_parameters import rp_model_specs
 from robotics2_ros.ros.arm_model import arm_model_spec, PLANAR, URDF, urdf_specs
+from robotics2_ros.ros.constraint_parameters import constraint_specs
 from robotics2_ros.ros.stack_parameters import DEFAULT_TASKS, limit_scope, scope_hint, stack_specs
 from robotics2_ros.ros.visualization import marker_specs
 
@@ -33,7 +34,8 @@ class SuiteNode:
         own: the names of its own table (those no ros/ table gives it).
         shared: which shared tables it declares: ``arm`` (joint_names, joint_convention,
             link_lengths), ``urdf`` (arm_model, robot_description, base_link, tip_link; the
-            stack nodes get it with their stack), ``rp_model``, ``markers``.
+            stack nodes get it with their stack), ``urdf_chain`` (the same without
+            arm_model), ``constraint`` (constraint.*, gravity), ``rp_model``, ``markers``.
         stack_topics: for a stack node, the task topics it declares (``desired``,
             ``reference``); None for the others.
         joint_limits: it declares ``joint_limits.<joint>.*``.
@@ -75,6 +77,13 @@ SUITE_NODES: Dict[str, SuiteNode] = {
          'effort_limits', 'command_timeout', 'stale_input', 'watchdog_rate_hz', 'predict_state',
          'diagnostics_rate_hz', 'executor'),
         shared=('rp_model',)),
+    'hybrid_force_controller': SuiteNode(
+        'hybrid_force_controller',
+        ('velocity_gain', 'orientation_gain', 'angular_velocity_gain', 'posture_gain',
+         'posture_damping', 'hold_start_posture', 'posture', 'force_integral_gain',
+         'force_integral_limit', 'effort_limit_scale', 'command_timeout', 'stale_input',
+         'predict_state', 'watchdog_rate_hz', 'diagnostics_rate_hz', 'executor'),
+        shared=('urdf_chain', 'constraint')),
     'command_watchdog': SuiteNode(
         'command_watchdog', ('command_timeout', 'rate_hz', 'num_joints', 'executor')),
 }
@@ -84,6 +93,9 @@ _SHARED = {
     'rp_model': lambda: rp_model_specs(),
     'markers': lambda: marker_specs(),
     'urdf': lambda: [arm_model_spec()] + urdf_specs(),
+    # A node that runs on a URDF arm only: no arm_model choice.
+    'urdf_chain': lambda: urdf_specs(),
+    'constraint': lambda: constraint_specs(),
 }
 
 
