@@ -274,7 +274,7 @@ class HybridForceController(Node):
         if frame not in ('', base):
             self.log.warn(f'{topic} dropped: frame_id {frame!r} is not base_link {base!r} (or '
                           'empty): the linear velocity must be in base_link axes',
-                          key=f'{topic} frame')
+                          key=f'{topic} frame {frame[:64]}')
             return
         t = msg.twist.linear
         try:

@@ -386,7 +386,8 @@ class HybridForceLaw:
                      residual=terms.residual)
         if not np.all(np.isfinite(effort)):
             return self._held('the law overflows: a desired value is too large '
-                              f'(lambda_c = {lambda_c.tolist()} N)', integral)
+                              f'(lambda_c = {lambda_c.tolist()} N, v_d = {v_d.tolist()} m/s)',
+                              integral)
         clamped = np.clip(effort, -self._limits, self._limits)
         if status == OK and np.any(clamped != effort):
             # Conditional integration (anti-windup): a clamped effort does not deliver
