@@ -264,3 +264,100 @@ def test_bad_input_never_raises_sends_nothing_unsafe_and_says_why(probe, suite, 
     assert 'joint_states refused: joint_states lacks joint(s) panda_joint7' in log
     assert 'joint_states carries no velocities' in log
     assert 'saturating' in log
+
+
+# In the loop, against a lock-step plant in the test -------------------------------------
+
+class LockStepPlant:
+    """The Panda on the plane, integrated here; the controller answers every tick.
+
+    Each tick publishes ``joint_states`` (stamped with the plant's time, effort = the effort
+    applied over the previous period) and ``constraint_state`` (``lambda.normal`` of that state
+    under that effort, and that ``stamp``, as the simulator does), waits for the controller's
+    answer to that very stamp (``hybrid_control_state``'s ``stamp`` and ``tau.<joint>``), and
+    integrates one period under it (RK4 with projection, ``ConstrainedIntegrator``): the timing
+    of a simulator whose answers always arrive within the period, whatever the machine's load.
+    """
+
+    def __init__(self, probe, plant, period):
+        from robotics2_ros.core.constrained.integration import ConstrainedIntegrator
+        self.probe, self.plant, self.period = probe, plant, period
+        self.integrator = ConstrainedIntegrator(plant, period)
+        self.answers = {}
+        self.event = threading.Event()
+        self.pub_js = probe.publisher('joint_states', JointState)
+        self.pub_cs = probe.publisher('constraint_state', Float64MultiArray)
+        self.pub_force = probe.publisher('contact_force_desired', Float64)
+        self.pub_twist = probe.publisher('tangent_velocity_desired', TwistStamped)
+        probe.node.create_subscription(Float64MultiArray, 'hybrid_control_state',
+                                       self._on_state, 10)
+        for pub in (self.pub_js, self.pub_cs, self.pub_force, self.pub_twist):
+            probe.wait_for_subscribers(pub, timeout=20)
+
+    def _on_state(self, msg):
+        s = dict(zip(msg.layout.dim[0].label.split(','), msg.data))
+        self.answers[s['stamp']] = s
+        self.event.set()
+
+    def run(self, q, qdot, ticks, force, velocity):
+        from robotics2_ros.ros.conversions import float64_array
+        applied = self.plant.terms(q, qdot).bias
+        log = []
+        for k in range(ticks):
+            sec, nanosec = 100 + k // 1000, (k % 1000) * 1_000_000
+            stamp = sec + 1e-9 * nanosec  # the node's and the simulator's form
+            lam = float(self.integrator.multiplier(q, qdot, applied)[0])
+            js = JointState(name=list(JOINTS), position=q.tolist(), velocity=qdot.tolist(),
+                            effort=applied.tolist())
+            js.header.stamp.sec, js.header.stamp.nanosec = sec, nanosec
+            self.pub_force.publish(Float64(data=force))
+            self.pub_twist.publish(twist(velocity))
+            self.event.clear()
+            self.pub_js.publish(js)
+            self.pub_cs.publish(float64_array([0.0, 0.0, lam, 0.0, 0.0, stamp],
+                                              ['h.normal', 'hdot.normal', 'lambda.normal',
+                                               'kinetic_energy', 'potential_energy', 'stamp']))
+            deadline = time.monotonic() + 5.0
+            while stamp not in self.answers:
+                assert self.event.wait(max(deadline - time.monotonic(), 0.0)), (
+                    f'no answer to tick {k}')
+                self.event.clear()
+            answer = self.answers.pop(stamp)
+            link = self.plant.arm.kinematics(q, ('panda_hand',)).jacobians['panda_hand']
+            log.append((k * self.period, lam, link[:3] @ qdot, answer))
+            applied = np.array([answer[f'tau.{j}'] for j in JOINTS])
+            q, qdot = self.integrator.step(q, qdot, applied)
+        return log
+
+
+@pytest.mark.parametrize('mismatch, gain, within', [(0.0, 0.0, True), (0.03, 0.0, False),
+                                                    (0.03, 20.0, True)])
+def test_in_the_loop_at_1_khz_lambda_within_2_percent_and_v_within_1_cm_s(
+        probe, suite, tmp_path, mismatch, gain, within):
+    # The plant's links are heavier than the controller's URDF says by ``mismatch``: without
+    # force feedback lambda misses lambda_d by far more than 2 % (a gravity error the plane
+    # takes), with it lambda is within 2 %: the feedback pairs constraint_state with its
+    # joint_states by stamp through ROS.
+    from robotics2_ros.tools.force_mismatch_study import scaled_model
+    start(suite, probe, tmp_path, predict_state='true', force_integral_gain=gain)
+    plant = scaled_model(MODEL, 1.0 + mismatch)
+    velocity = (0.05, -0.03, 0.0)
+    loop = LockStepPlant(probe, plant, 0.001)
+    log = loop.run(HOME.copy(), np.zeros(7), 800, LAMBDA_D, velocity)
+    kept = [(lam, v, s) for t, lam, v, s in log if t >= 0.4]
+    assert all(s['status'] == 0.0 for _, _, s in kept)
+    force_error = max(abs(lam - LAMBDA_D) for lam, _, _ in kept)
+    velocity_error = max(float(np.linalg.norm(v - np.array(velocity))) for _, v, _ in kept)
+    orientation_error = max(s['orientation_error'] for _, _, s in kept)
+    print(f'mismatch {mismatch:.0%}, ki {gain:g}: max |lambda - lambda_d| {force_error:.2e} N, '
+          f'max |v - v_d| {velocity_error:.2e} m/s, max |log(R_d R^T)| '
+          f'{orientation_error:.2e} rad')
+    # The hand stays on the plane (the plant's projection) and keeps its orientation (the
+    # law's task; a wrong model disturbs it as it disturbs the tangent motion).
+    assert all(abs(s['h.normal']) < 1e-9 for _, _, s in kept)
+    assert orientation_error < (1e-4 if mismatch == 0.0 else 5e-2), orientation_error
+    if within:
+        assert force_error <= 0.02 * LAMBDA_D, force_error
+        assert velocity_error <= 0.01, velocity_error
+    else:
+        assert force_error > 0.1 * LAMBDA_D, force_error
