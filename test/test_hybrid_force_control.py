@@ -275,3 +275,23 @@ def test_mismatch_table_in_the_docs_is_what_the_study_computes():
         without, with_ = by_key[(fraction, False)], by_key[(fraction, True)]
         assert with_.max_force_error * 3 < without.max_force_error
     assert by_key[(0.1, False)].max_force_error < by_key[(0.3, False)].max_force_error
+
+
+def test_the_predicted_state_is_on_the_constraint_and_one_step_of_the_plant_ahead():
+    from robotics2_ros.core.constrained.hybrid_control import predicted_state
+    from robotics2_ros.core.constrained.integration import ConstrainedIntegrator
+    q = HOME + 0.1
+    model = constrained_model(q)
+    qdot = on_constraint_velocity(model, q, np.linspace(-1.0, 1.0, 7))
+    law = HybridForceLaw(model, WIDE)
+    effort = np.array(law.compute(q, qdot, [10.0], [0.1, 0.0, 0.0],
+                                  law.link_rotation(q)).effort)
+    for h in (1e-3, 2e-3):
+        predicted = predicted_state(model, q, qdot, effort, h)
+        stepped = ConstrainedIntegrator(model, h).step(q, qdot, effort)
+        # Second order against RK4: O(h^3) in position, O(h^2) in velocity.
+        assert np.max(np.abs(predicted[0] - stepped[0])) < 50 * h ** 3
+        assert np.max(np.abs(predicted[1] - stepped[1])) < 50 * h ** 2
+        terms = model.terms(*predicted)
+        assert np.max(np.abs(terms.residual)) < 1e-12
+        assert np.max(np.abs(terms.rate)) < 1e-12

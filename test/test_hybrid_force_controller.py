@@ -17,6 +17,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped
 import numpy as np
+import pinocchio as pin
 import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
@@ -107,7 +108,6 @@ def response(effort):
     _, drift, jac = rows_and_drift(MODEL, HOME, QDOT)
     # The hand's linear acceleration J_v qdd + Jdot_v qdot: Jdot_v qdot from the frame's
     # classical acceleration, whose normal part is the drift.
-    import pinocchio as pin
     data = MODEL.model.createData()
     frame = MODEL.model.getFrameId('panda_hand', pin.BODY)
     pin.forwardKinematics(MODEL.model, data, HOME, QDOT, np.zeros(7))
@@ -361,3 +361,36 @@ def test_in_the_loop_at_1_khz_lambda_within_2_percent_and_v_within_1_cm_s(
         assert velocity_error <= 0.01, velocity_error
     else:
         assert force_error > 0.1 * LAMBDA_D, force_error
+
+
+def test_on_a_line_the_force_topic_is_dropped_and_the_hand_slides_pressing_on_nothing(
+        probe, suite, tmp_path):
+    # A line along x through the hand: two normal rows, no single normal for a Float64.
+    model = constrained_model(HOME, 'line', (1.0, 0.0, 0.0))
+    qdot = on_constraint_velocity(model, HOME, np.array([0.3, -0.2, 0.1, 0.2, -0.3, 0.1, 0.2]))
+    path = params_file(tmp_path, **{'constraint.type': 'line',
+                                    'constraint.direction': '[1.0, 0.0, 0.0]'})
+    suite.start('hybrid_force_controller', params_file=path)
+    probe.subscribe('hybrid_control_state', Float64MultiArray, depth=10000)
+    stream = Streamer(probe)
+    stream.state = JointState(name=list(JOINTS), position=HOME.tolist(),
+                              velocity=qdot.tolist(), effort=[0.0] * 7)
+    try:
+        assert probe.wait_for(lambda: len(samples(probe)) > 30, timeout=30)
+    finally:
+        stream.stop()
+    _, _, jac = rows_and_drift(model, HOME, qdot)
+    v = jac[:3] @ qdot
+    for s in samples(probe)[-20:]:
+        assert s['lambda_desired.normal_1'] == 0.0 and s['lambda_desired.normal_2'] == 0.0
+        qdd, lam = kkt_plant(model, HOME, qdot, [s[f'tau.{j}'] for j in JOINTS])
+        assert np.max(np.abs(lam)) < 1e-6, lam
+        assert s['v_desired.x'] == V_D[0] and s['v_desired.y'] == 0.0
+        # Along the line: a_x = kd (v_d,x - v_x) (the plant's, from J qdd + Jdot qdot).
+        data = model.model.createData()
+        frame = model.model.getFrameId('panda_hand', pin.BODY)
+        pin.forwardKinematics(model.model, data, HOME, qdot, qdd)
+        acc = pin.getFrameClassicalAcceleration(model.model, data, frame,
+                                                pin.LOCAL_WORLD_ALIGNED).linear
+        assert abs(acc[0] - KD * (V_D[0] - v[0])) < 1e-6
+    assert 'a line has two normal rows' in suite.log('hybrid_force_controller')
