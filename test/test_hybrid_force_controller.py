@@ -22,6 +22,7 @@ import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
+from executables import exit_code_and_log
 from test_hybrid_force_control import (
     CHAIN, constrained_model, hand_pose, HOME, JOINTS, kkt_plant, on_constraint_velocity,
     rows_and_drift, XML)
@@ -394,3 +395,19 @@ def test_on_a_line_the_force_topic_is_dropped_and_the_hand_slides_pressing_on_no
                                                 pin.LOCAL_WORLD_ALIGNED).linear
         assert abs(acc[0] - KD * (V_D[0] - v[0])) < 1e-6
     assert 'a line has two normal rows' in suite.log('hybrid_force_controller')
+
+
+@pytest.mark.parametrize('extra, cause', [
+    ({'constraint.normal': '[0.0, 0.0, 0.0]'}, 'constraint.normal refused'),
+    ({'constraint.link': 'no_such_link'}, "constraint.link 'no_such_link' is not on the chain"),
+    ({'hold_start_posture': 'false', 'posture': '[0.0, 0.1]'}, 'posture has 2 entries'),
+    ({'velocity_gain': '-1.0'}, 'velocity_gain'),
+])
+def test_a_configuration_it_cannot_run_stops_it_at_start_up_naming_the_cause(
+        tmp_path, extra, cause):
+    code, log = exit_code_and_log('hybrid_force_controller',
+                                  ['--params-file', str(params_file(tmp_path, **extra))],
+                                  tmp_path / 'hfc.log', timeout=30)
+    assert code == 2, log
+    assert cause in log, log
+    assert 'Traceback' not in log
