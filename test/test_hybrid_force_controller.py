@@ -20,9 +20,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64, Float64MultiArray, String
 
-from executables import exit_code_and_log
+from executables import exit_code_and_log, REPO
 from test_hybrid_force_control import (
     CHAIN, constrained_model, hand_pose, HOME, JOINTS, kkt_plant, on_constraint_velocity,
     rows_and_drift, XML)
@@ -411,3 +412,29 @@ def test_a_configuration_it_cannot_run_stops_it_at_start_up_naming_the_cause(
     assert code == 2, log
     assert cause in log, log
     assert 'Traceback' not in log
+
+
+def test_the_config_file_waits_for_the_description_on_the_topic_then_answers(probe, suite):
+    # The Panda's tree branches at the hand (two fingers): tip_link names the chain's end.
+    suite.start('hybrid_force_controller',
+                params_file=REPO / 'config/hybrid_force_controller.yaml',
+                params={'tip_link': 'panda_hand'})
+    probe.subscribe('effort_commands', Float64MultiArray, depth=1000)
+    assert probe.wait_for(lambda: 'waiting for robot_description' in suite.log(
+        'hybrid_force_controller'), timeout=30)
+    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    description = probe.node.create_publisher(String, 'robot_description', qos)
+    description.publish(String(data='<robot name="broken"><link name="a"/>'))
+    assert probe.wait_for(lambda: 'robot_description refused' in suite.log(
+        'hybrid_force_controller'), timeout=20)
+    description.publish(String(data=XML))
+    assert probe.wait_for(lambda: 'robot_description accepted' in suite.log(
+        'hybrid_force_controller'), timeout=20)
+    joints = probe.publisher('joint_states', JointState)
+    probe.wait_for_subscribers(joints, timeout=20)
+
+    def answered():
+        joints.publish(fixed_state())
+        return any(len(m.data) == 7 and any(m.data) for m in probe.received('effort_commands'))
+    assert probe.wait_for(answered, timeout=20, period=0.05)
