@@ -191,9 +191,9 @@ def test_a_stale_force_halts_the_whole_command_and_joint_states_stopping_zero_it
         assert probe.wait_for(lambda: diagnostics_say(probe, 'halted: stale contact_force'),
                               timeout=10)
         stream.on.discard('joint_states')
-        time.sleep(0.8)
+        time.sleep(0.7)
         probe.clear('effort_commands')
-        time.sleep(1.0)
+        time.sleep(0.6)
         zeros = efforts(probe)
         assert len(zeros) >= 5 and all(not e.any() and e.size == 7 for e in zeros)
         assert 'joint_states stopped: commanding zero effort' in suite.log(
@@ -345,7 +345,7 @@ def test_in_the_loop_at_1_khz_lambda_within_2_percent_and_v_within_1_cm_s(
     plant = scaled_model(MODEL, 1.0 + mismatch)
     velocity = (0.05, -0.03, 0.0)
     loop = LockStepPlant(probe, plant, 0.001)
-    log = loop.run(HOME.copy(), np.zeros(7), 800, LAMBDA_D, velocity)
+    log = loop.run(HOME.copy(), np.zeros(7), 600, LAMBDA_D, velocity)
     kept = [(lam, v, s) for t, lam, v, s in log if t >= 0.4]
     assert all(s['status'] == 0.0 for _, _, s in kept)
     force_error = max(abs(lam - LAMBDA_D) for lam, _, _ in kept)

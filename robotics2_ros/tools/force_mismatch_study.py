@@ -26,9 +26,9 @@ PANDA_HOME = (0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785)
 MISMATCH_FRACTIONS = (0.0, 0.1, 0.3)
 STUDY_FORCE_GAINS = (0.0, ForceControlSettings().force_integral_gain)
 #: Duration [s], the transients [s] left out (after the start and the force step), the step.
-STUDY_DURATION = 2.0
+STUDY_DURATION = 1.6
 STUDY_TRANSIENT = 0.3
-STUDY_FORCE_STEP_TIME = 1.0
+STUDY_FORCE_STEP_TIME = 0.8
 CONTROL_PERIOD = 0.001
 
 
@@ -41,11 +41,12 @@ def panda_chain():
 
 
 def study_profile(t):
-    """Return ``(v_d [m/s], a_d [m/s^2], lambda_d [N])``: a circle of 5 cm in 2 s, pressing.
+    """Return ``(v_d [m/s], a_d [m/s^2], lambda_d [N])``: along a circle of 5 cm, pressing.
 
     ``v_d`` and its derivative ``a_d`` (3,) trace a circle of radius 5 cm on the table at
-    0.16 m/s; ``lambda_d`` (1,) is 10 N (pressing down on a table whose normal is ``+z``: the
-    table pushes the hand up, along ``+normal``), then 15 N from ``STUDY_FORCE_STEP_TIME``.
+    0.16 m/s (once round in 2 s); ``lambda_d`` (1,) is 10 N (pressing down on a table whose
+    normal is ``+z``: the table pushes the hand up, along ``+normal``), then 15 N from
+    ``STUDY_FORCE_STEP_TIME``.
     """
     w, radius = math.pi, 0.05
     speed = radius * w
