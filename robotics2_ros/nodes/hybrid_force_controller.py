@@ -231,6 +231,9 @@ class HybridForceController(Node):
         self.labels = state_labels(model.constraint.row_names, chain.joint_names)
         self._reset_state()
         self.integral = np.zeros(model.constraint.size)
+        if model.constraint.size != 1:
+            # A force received for a plane (or before any model) means nothing on a line.
+            self.freshness.forget(FORCE)
         self.get_logger().info(
             f'hybrid force controller ready: {model.link} on the {model.constraint.kind} '
             f'(rows {", ".join(model.constraint.row_names)}), joints '
@@ -269,8 +272,12 @@ class HybridForceController(Node):
 
     def _on_twist(self, msg):
         topic = INPUTS[VELOCITY]
+        if self.chain is None:
+            self.log.warn(f'{topic} dropped: no robot_description yet (no base_link to read '
+                          'it in)', key=f'{topic} model')
+            return
         frame = msg.header.frame_id
-        base = None if self.chain is None else self.chain.base_link
+        base = self.chain.base_link
         if frame not in ('', base):
             self.log.warn(f'{topic} dropped: frame_id {frame!r} is not base_link {base!r} (or '
                           'empty): the linear velocity must be in base_link axes',
