@@ -256,6 +256,14 @@ class HybridForceLaw:
         self.size = model.constraint.size
         self._limits = (np.asarray(settings.effort_limits) if settings.effort_limits
                         else np.full(n, np.inf))
+        self._rotation_key = self._rotation = None
+
+    def _held_rotation(self, matrix: np.ndarray) -> np.ndarray:
+        """Return the rotation nearest to ``matrix``, kept for the next call with the same one."""
+        key = matrix.tobytes()
+        if self._rotation_key != key:
+            self._rotation_key, self._rotation = key, _nearest_rotation(matrix)
+        return self._rotation
 
     def with_settings(self, settings: ForceControlSettings) -> 'HybridForceLaw':
         """Return the same law (model, posture) with other settings."""
@@ -342,7 +350,7 @@ class HybridForceLaw:
             link = self.frame.motion(q, qdot)
             # R_d need not be exactly orthonormal (a rounding of a message): log3 of its
             # product with R^T, projected onto SO(3) by Pinocchio, is the error to close.
-            error_r = np.asarray(pin.log3(_nearest_rotation(r_d) @ link.rotation.T))
+            error_r = np.asarray(pin.log3(self._held_rotation(r_d) @ link.rotation.T))
         except (ArithmeticError, ValueError, RuntimeError) as err:
             return self._held(f'the model cannot take the state: {err}', integral)
         rows_t = self.tangent
@@ -379,8 +387,10 @@ class HybridForceLaw:
                                           -terms.drift, free=-s.posture_damping * qdot)[0]
             except ConstraintSingularError as err2:
                 return self._held(f'the constraint is singular here: {err2}', integral)
-        inertia = self.model.inertia(q)
-        effort = inertia @ qdd_d + terms.bias - terms.jacobian.T @ lambda_c
+        # B qdd_d + n by the model's RNEA (the same Pinocchio model as B^-1 and n above).
+        effort = (pin.rnea(self.model.model, self.model.data,
+                           self.model.arm.pinocchio_configuration(q), qdot, qdd_d)
+                  - terms.jacobian.T @ lambda_c)
         extra = dict(acceleration=qdd_d, lambda_command=lambda_c, velocity=velocity,
                      velocity_desired=tangent_v_d, orientation_error=error_r,
                      residual=terms.residual)
