@@ -295,3 +295,21 @@ def test_the_predicted_state_is_on_the_constraint_and_one_step_of_the_plant_ahea
         terms = model.terms(*predicted)
         assert np.max(np.abs(terms.residual)) < 1e-12
         assert np.max(np.abs(terms.rate)) < 1e-12
+
+
+anything = st.floats(allow_nan=True, allow_infinity=True)
+
+
+@given(st.lists(anything, min_size=1, max_size=1), st.lists(anything, min_size=3, max_size=3),
+       st.lists(st.floats(-3.0, 3.0) | anything, min_size=7, max_size=7),
+       st.lists(st.floats(-5.0, 5.0) | anything, min_size=7, max_size=7))
+@settings(max_examples=60)
+def test_for_any_numbers_the_law_returns_a_finite_effort_within_the_limits(
+        lambda_d, v_d, q, qdot):
+    law = HybridForceLaw(constrained_model(HOME), ForceControlSettings(effort_limits=LIMITS))
+    cmd = law.compute(q, qdot, lambda_d, v_d, law.link_rotation(HOME))
+    assert len(cmd.effort) == 7
+    assert all(math.isfinite(v) and abs(v) <= m for v, m in zip(cmd.effort, LIMITS))
+    assert cmd.status in (OK, SATURATED, SINGULAR, HELD)
+    if cmd.status == HELD:
+        assert cmd.message and cmd.effort == (0.0,) * 7

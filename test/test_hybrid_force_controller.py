@@ -438,3 +438,26 @@ def test_the_config_file_waits_for_the_description_on_the_topic_then_answers(pro
         joints.publish(fixed_state())
         return any(len(m.data) == 7 and any(m.data) for m in probe.received('effort_commands'))
     assert probe.wait_for(answered, timeout=20, period=0.05)
+
+
+def test_gains_apply_at_run_time_and_a_read_only_parameter_is_refused(probe, suite, tmp_path):
+    start(suite, probe, tmp_path)
+    stream = Streamer(probe)
+    try:
+        assert probe.wait_for(lambda: any(served(e, LAMBDA_D, V_D) for e in efforts(probe)),
+                              timeout=30)
+        node = f'{probe.namespace}/hybrid_force_controller'
+        (result,) = probe.set_parameters(node, {'velocity_gain': 5.0})
+        assert result.successful, result.reason
+        (refused,) = probe.set_parameters(node, {'constraint.type': 'line'})
+        assert not refused.successful
+        (out_of_range,) = probe.set_parameters(node, {'effort_limit_scale': 2.0})
+        assert not out_of_range.successful
+
+        def served_with_kd_5():
+            lam, acc, v = response(efforts(probe)[-1])
+            expected = 5.0 * (np.diag([1.0, 1.0, 0.0]) @ np.asarray(V_D) - v)
+            return abs(lam - LAMBDA_D) < 1e-6 and np.max(np.abs(acc - expected)) < 1e-6
+        assert probe.wait_for(served_with_kd_5, timeout=20), 'the new gain was not applied'
+    finally:
+        stream.stop()
