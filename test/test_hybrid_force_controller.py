@@ -149,17 +149,31 @@ def diagnostics_say(probe, text, level=DiagnosticStatus.WARN):
                for a in probe.received('/diagnostics') for s in a.status)
 
 
-def test_served_the_plane_pushes_with_lambda_d_and_the_hand_slides_at_v_d(probe, suite,
-                                                                         tmp_path):
+def test_served_the_plane_pushes_with_lambda_d_the_hand_slides_at_v_d_gains_change(
+        probe, suite, tmp_path):
     start(suite, probe, tmp_path)
     stream = Streamer(probe)
     try:
         assert probe.wait_for(lambda: any(served(e, LAMBDA_D, V_D) for e in efforts(probe)),
                               timeout=30), 'the controller never served lambda_d and v_d'
         time.sleep(0.5)
+        states = [s for s in samples(probe) if s['status'] == 0.0]
+        # Gains apply at run time; read-only and out-of-range changes are refused.
+        node = f'{probe.namespace}/hybrid_force_controller'
+        (result,) = probe.set_parameters(node, {'velocity_gain': 5.0})
+        assert result.successful, result.reason
+        (refused,) = probe.set_parameters(node, {'constraint.type': 'line'})
+        assert not refused.successful
+        (out_of_range,) = probe.set_parameters(node, {'effort_limit_scale': 2.0})
+        assert not out_of_range.successful
+
+        def served_with_kd_5():
+            lam, acc, v = response(efforts(probe)[-1])
+            expected = 5.0 * (np.diag([1.0, 1.0, 0.0]) @ np.asarray(V_D) - v)
+            return abs(lam - LAMBDA_D) < 1e-6 and np.max(np.abs(acc - expected)) < 1e-6
+        assert probe.wait_for(served_with_kd_5, timeout=20), 'the new gain was not applied'
     finally:
         stream.stop()
-    states = [s for s in samples(probe) if s['status'] == 0.0]
     assert len(states) > 20
     for s in states:
         tau = [s[f'tau.{j}'] for j in JOINTS]
@@ -345,8 +359,8 @@ def test_in_the_loop_at_1_khz_lambda_within_2_percent_and_v_within_1_cm_s(
     plant = scaled_model(MODEL, 1.0 + mismatch)
     velocity = (0.05, -0.03, 0.0)
     loop = LockStepPlant(probe, plant, 0.001)
-    log = loop.run(HOME.copy(), np.zeros(7), 600, LAMBDA_D, velocity)
-    kept = [(lam, v, s) for t, lam, v, s in log if t >= 0.4]
+    log = loop.run(HOME.copy(), np.zeros(7), 500, LAMBDA_D, velocity)
+    kept = [(lam, v, s) for t, lam, v, s in log if t >= 0.35]
     assert all(s['status'] == 0.0 for _, _, s in kept)
     force_error = max(abs(lam - LAMBDA_D) for lam, _, _ in kept)
     velocity_error = max(float(np.linalg.norm(v - np.array(velocity))) for _, v, _ in kept)
@@ -439,25 +453,3 @@ def test_the_config_file_waits_for_the_description_on_the_topic_then_answers(pro
         return any(len(m.data) == 7 and any(m.data) for m in probe.received('effort_commands'))
     assert probe.wait_for(answered, timeout=20, period=0.05)
 
-
-def test_gains_apply_at_run_time_and_a_read_only_parameter_is_refused(probe, suite, tmp_path):
-    start(suite, probe, tmp_path)
-    stream = Streamer(probe)
-    try:
-        assert probe.wait_for(lambda: any(served(e, LAMBDA_D, V_D) for e in efforts(probe)),
-                              timeout=30)
-        node = f'{probe.namespace}/hybrid_force_controller'
-        (result,) = probe.set_parameters(node, {'velocity_gain': 5.0})
-        assert result.successful, result.reason
-        (refused,) = probe.set_parameters(node, {'constraint.type': 'line'})
-        assert not refused.successful
-        (out_of_range,) = probe.set_parameters(node, {'effort_limit_scale': 2.0})
-        assert not out_of_range.successful
-
-        def served_with_kd_5():
-            lam, acc, v = response(efforts(probe)[-1])
-            expected = 5.0 * (np.diag([1.0, 1.0, 0.0]) @ np.asarray(V_D) - v)
-            return abs(lam - LAMBDA_D) < 1e-6 and np.max(np.abs(acc - expected)) < 1e-6
-        assert probe.wait_for(served_with_kd_5, timeout=20), 'the new gain was not applied'
-    finally:
-        stream.stop()
