@@ -73,6 +73,7 @@ from robotics2_ros.ros.parameters import ConfigurationError, declare_parameters,
 from robotics2_ros.ros.runtime import (
     create_publisher, executor_parameter, main_for, ThrottledLog)
 from robotics2_ros.ros.conversions import diagnostic_status, float64_array, InputError, read_array
+from robotics2_ros.ros.plant_timing import PlantClock
 from robotics2_ros.ros.urdf_generator import rp_arm_urdf
 from robotics2_ros.core.rp_dynamics import ConstraintDomainError, Q1_LIMIT, RPArm
 from robotics2_ros.ros.rp_parameters import build_model, RP_JOINT_NAMES, rp_model_specs
@@ -85,12 +86,6 @@ from robotics2_ros.core.rp_integration import (
 QOS_DEPTH = 10
 JOINT_NAMES = RP_JOINT_NAMES
 CONSTRAINT_LABELS = ('h', 'a_qdot', 'lambda', 'kinetic_energy', 'stamp')
-
-#: Share of a tick period [1] that the integration of one tick may take.
-COMPUTE_BUDGET_FRACTION = 0.5
-
-#: Steps integrated between two looks at the wall clock.
-CHUNK_STEPS = 50
 
 #: Rate of the periodic /diagnostics report [Hz] (faults are reported at once as well).
 DIAGNOSTICS_RATE_HZ = 1.0
@@ -201,15 +196,8 @@ class RPSimulator(Node):
         self.applied = (0.0, 0.0)
         self.paused = False
         self.fault = None
-        self.steps = 0              # integer step count: simulated time = steps * dt
-        self.carry = 0.0            # simulated time owed, less than one step [s]
-        self.dropped_steps = 0      # steps given up because a tick ran out of budget
-        self.last_stamp_ns = 0
+        self.clock = PlantClock(self.dt, time.monotonic())
         self.last_values = None     # h, a_qdot, lambda, kinetic_energy last published
-        self.last_tick = time.monotonic()
-        self.diag_wall = self.last_tick
-        self.diag_steps = 0
-        self.diag_dropped = 0
 
         self.pub_joints = create_publisher(self, JointState, 'joint_states')
         self.pub_constraint = create_publisher(self, Float64MultiArray, 'constraint_state')
@@ -255,23 +243,17 @@ class RPSimulator(Node):
 
     def _on_tick(self):
         now = time.monotonic()
-        elapsed = now - self.last_tick
-        self.last_tick = now
+        period = 1e-9 * self.timer.timer_period_ns
         lifetime = self.params['command_timeout']
-        if elapsed > lifetime:
-            # This process did not run: one period integrated, the rest dropped, and the
-            # effort did not age meanwhile.
-            stalled = elapsed - 1e-9 * self.timer.timer_period_ns
-            elapsed -= stalled
+        rtf = self.params['real_time_factor']
+        running = not self.paused and self.fault is None
+        elapsed, stalled = self.clock.tick(now, period, lifetime, rtf, running)
+        if stalled:  # this process did not run: the effort did not age meanwhile
             self.command_time = min(self.command_time + stalled, now)
-            rtf = self.params['real_time_factor']
-            if rtf > 0.0 and not self.paused and self.fault is None:
-                self.dropped_steps += int(stalled * rtf / self.dt)
         fresh = now - self.command_time <= lifetime
         self.applied = self.command if fresh else (0.0, 0.0)
-        if not self.paused and self.fault is None:
-            budget = COMPUTE_BUDGET_FRACTION * 1e-9 * self.timer.timer_period_ns
-            self._advance(elapsed, now + budget)
+        if running:
+            self.clock.advance(elapsed, self.clock.deadline(now, period), rtf, self._run)
         if self.pub_clock is not None:
             self.pub_clock.publish(ClockMessage(clock=Time(nanoseconds=self._sim_ns()).to_msg()))
         if self.fault is None:
@@ -289,8 +271,7 @@ class RPSimulator(Node):
         self.fault = None
         self.command = (0.0, 0.0)
         self.command_time = -math.inf
-        self.carry = 0.0
-        self.last_tick = time.monotonic()
+        self.clock.restart(time.monotonic())
         response.success = True
         response.message = (f'reset to q = ({state[0]:g} rad, {state[1]:g} m), '
                             f'qdot = ({state[2]:g} rad/s, {state[3]:g} m/s)'
@@ -304,8 +285,7 @@ class RPSimulator(Node):
         was_paused = self.paused
         self.paused = bool(request.data)
         if was_paused and not self.paused:
-            self.last_tick = time.monotonic()  # no catch-up on the paused time
-            self.carry = 0.0
+            self.clock.restart(time.monotonic())  # no catch-up on the paused time
         verb = 'paused' if self.paused else 'running'
         response.success = True
         response.message = (('already ' if was_paused == self.paused else '') + verb
@@ -314,29 +294,14 @@ class RPSimulator(Node):
         return response
 
     # ------------------------------------------------------------ simulation
-    def _advance(self, elapsed, deadline):
-        """Integrate the steps owed for ``elapsed`` wall seconds, until ``deadline`` at most."""
-        rtf = self.params['real_time_factor']
-        owed = None
-        if rtf > 0.0:
-            sim_time = self.carry + elapsed * rtf
-            owed = int(math.floor(sim_time / self.dt + 1e-9))
-            self.carry = max(sim_time - owed * self.dt, 0.0)
-        done = 0
-        while owed is None or done < owed:
-            chunk = CHUNK_STEPS if owed is None else min(CHUNK_STEPS, owed - done)
-            start = self.state
-            try:
-                self.state = self.integrator.run(start, self.applied, chunk)
-            except ConstraintDomainError:
-                done += self._replay(start, chunk)
-                break
-            done += chunk
-            if time.monotonic() >= deadline:
-                break
-        self.steps += done
-        if owed is not None and self.fault is None and done < owed:
-            self.dropped_steps += owed - done
+    def _run(self, count):
+        """Integrate ``count`` steps; return how many (fewer: the fault was entered)."""
+        start = self.state
+        try:
+            self.state = self.integrator.run(start, self.applied, count)
+        except ConstraintDomainError:
+            return self._replay(start, count)
+        return count
 
     def _replay(self, start, count):
         """Redo a failed chunk step by step: keep the last valid state, enter the fault."""
@@ -357,16 +322,11 @@ class RPSimulator(Node):
         self._publish_diagnostics()
 
     def _sim_ns(self):
-        return int(round(self.steps * self.dt * 1e9))
+        return self.clock.sim_ns()
 
     def _stamp(self):
-        if self.pub_clock is not None:
-            ns = self._sim_ns()
-        else:
-            ns = self.get_clock().now().nanoseconds
-        ns = max(ns, self.last_stamp_ns)
-        self.last_stamp_ns = ns
-        return Time(nanoseconds=ns).to_msg()
+        clock_ns = None if self.pub_clock is not None else self.get_clock().now().nanoseconds
+        return Time(nanoseconds=self.clock.stamp_ns(clock_ns)).to_msg()
 
     def _constraint_values(self):
         """Return ``[h, A qdot, lambda, T]`` at the current state under the applied effort."""
@@ -404,11 +364,7 @@ class RPSimulator(Node):
 
     # ----------------------------------------------------------- diagnostics
     def _publish_diagnostics(self):
-        now = time.monotonic()
-        window = now - self.diag_wall
-        achieved = (self.steps - self.diag_steps) * self.dt / window if window > 0 else 0.0
-        dropped = self.dropped_steps - self.diag_dropped
-        self.diag_wall, self.diag_steps, self.diag_dropped = now, self.steps, self.dropped_steps
+        window, achieved, dropped = self.clock.report(time.monotonic())
         rtf = self.params['real_time_factor']
         if self.fault is not None:
             level = DiagnosticStatus.ERROR
@@ -425,7 +381,7 @@ class RPSimulator(Node):
             'simulated_time': self._sim_ns() * 1e-9,
             'real_time_factor': float(rtf),
             'real_time_factor_achieved': float(achieved),
-            'lag': self.dropped_steps * self.dt,
+            'lag': self.clock.dropped_steps * self.dt,
             'paused': self.paused,
             'integrator': self.integrator.integrator,
             'stabilization': self.integrator.stabilization.mode,
