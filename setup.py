@@ -14,6 +14,7 @@ EXECUTABLES = {
     'arm_simulator': 'robotics2_ros.nodes.arm_simulator:main',
     'rp_simulator': 'robotics2_ros.nodes.rp_simulator:main',
     'rp_hybrid_controller': 'robotics2_ros.nodes.rp_hybrid_controller:main',
+    'constrained_arm_simulator': 'robotics2_ros.nodes.constrained_arm_simulator:main',
     'command_watchdog': 'robotics2_ros.nodes.command_watchdog:main',
     'scenario': 'robotics2_ros.tools.scenario:main',
     'record': 'robotics2_ros.tools.record:main',

@@ -78,3 +78,18 @@ def build_model(chain: UrdfChain, values: dict) -> SerialArmModel:
         return SerialArmModel(chain.arm, link, constraint, values['gravity'])
     except ValueError as err:
         raise ConfigurationError(str(err)) from None
+
+
+#: The entries of ``constraint_state`` after the rows' values.
+CONSTRAINT_STATE_TAIL = ('kinetic_energy', 'potential_energy', 'stamp')
+
+
+def constraint_state_labels(constraint: Constraint) -> tuple:
+    """Return the labels of ``constraint_state``: ``h.<row>``, ``hdot.<row>``, ``lambda.<row>``.
+
+    Each quantity over the rows (``Constraint.row_names``), then ``CONSTRAINT_STATE_TAIL``:
+    ``h.normal, hdot.normal, lambda.normal, kinetic_energy, potential_energy, stamp`` for a
+    plane.
+    """
+    return tuple(f'{kind}.{row}' for kind in ('h', 'hdot', 'lambda')
+                 for row in constraint.row_names) + CONSTRAINT_STATE_TAIL

@@ -16,6 +16,7 @@ import difflib
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from robotics2_ros.ros.arm_parameters import arm_geometry_specs
+from robotics2_ros.ros.constraint_parameters import constraint_specs
 from robotics2_ros.ros.parameter_sources import (
     base_name, Section, stray_sections, wildcard_only_names)
 from robotics2_ros.ros.rp_parameters import rp_model_specs
@@ -33,7 +34,9 @@ class SuiteNode:
         own: the names of its own table (those no ros/ table gives it).
         shared: which shared tables it declares: ``arm`` (joint_names, joint_convention,
             link_lengths), ``urdf`` (arm_model, robot_description, base_link, tip_link; the
-            stack nodes get it with their stack), ``rp_model``, ``markers``.
+            stack nodes get it with their stack), ``description`` (robot_description,
+            base_link, tip_link: a URDF-only node's), ``constraint`` (``constraint.*``,
+            gravity), ``rp_model``, ``markers``.
         stack_topics: for a stack node, the task topics it declares (``desired``,
             ``reference``); None for the others.
         joint_limits: it declares ``joint_limits.<joint>.*``.
@@ -75,6 +78,12 @@ SUITE_NODES: Dict[str, SuiteNode] = {
          'effort_limits', 'command_timeout', 'stale_input', 'watchdog_rate_hz', 'predict_state',
          'diagnostics_rate_hz', 'executor'),
         shared=('rp_model',)),
+    'constrained_arm_simulator': SuiteNode(
+        'constrained_arm_simulator',
+        ('initial_positions', 'initial_velocities', 'dt', 'stabilization', 'baumgarte_alpha',
+         'baumgarte_beta', 'publish_rate_hz', 'real_time_factor', 'command_timeout',
+         'publish_clock', 'frame_id', 'executor'),
+        shared=('description', 'constraint', 'markers')),
     'command_watchdog': SuiteNode(
         'command_watchdog', ('command_timeout', 'rate_hz', 'num_joints', 'executor')),
 }
@@ -84,6 +93,8 @@ _SHARED = {
     'rp_model': lambda: rp_model_specs(),
     'markers': lambda: marker_specs(),
     'urdf': lambda: [arm_model_spec()] + urdf_specs(),
+    'description': lambda: urdf_specs(),
+    'constraint': lambda: constraint_specs(),
 }
 
 

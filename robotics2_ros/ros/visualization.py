@@ -33,6 +33,10 @@ LEVEL_COLOURS = {0: (0.2, 0.4, 0.9, 1.0), 1: (1.0, 0.6, 0.0, 1.0), 2: (0.9, 0.1,
 REFERENCE_COLOUR = (0.1, 0.8, 0.2, 0.8)
 LINE_COLOUR = (0.1, 0.7, 0.2, 1.0)
 FORCE_COLOUR = (0.8, 0.1, 0.8, 1.0)
+#: The constraint plane's colour (translucent, so the arm shows through it).
+CONSTRAINT_COLOUR = (0.1, 0.7, 0.2, 0.4)
+#: Width of the drawn plane and length of the drawn line [m].
+CONSTRAINT_SIZE = 1.0
 
 
 def marker_specs(default_rate_hz=10.0):
@@ -154,6 +158,52 @@ def serial_arm_markers(points, frames, level, stamp, frame_id, ns='serial_arm'):
 
 def _point3(xyz):
     return Point(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2]))
+
+
+def _quaternion_from_z(direction):
+    """Return (x, y, z, w) of the least rotation taking the z axis onto unit ``direction``."""
+    # The half-way quaternion (w = 1 + z.d, xyz = z x d), normalised; d = -z: pi about x.
+    w = 1.0 + float(direction[2])
+    if w < 1e-12:
+        return 1.0, 0.0, 0.0, 0.0
+    q = (-float(direction[1]), float(direction[0]), 0.0, w)
+    norm = math.sqrt(sum(v * v for v in q))
+    return tuple(v / norm for v in q)
+
+
+def constraint_markers(constraint, position, force, stamp, frame_id, ns='constraint'):
+    """Markers of a plane or line that holds a link, and of the force it exerts on the link.
+
+    Args:
+        constraint: ``robotics2_ros.core.constrained.constraints.Constraint`` (base axes).
+        position: the held link's origin (3,) [m].
+        force: the force (3,) [N] of the surface on the link (``rows^T lambda``).
+        stamp: builtin_interfaces/Time of the joint_states drawn.
+        frame_id: frame of the points (base_link).
+        ns: marker namespace.
+
+    Markers: id 0 the plane as a thin CUBE (``CONSTRAINT_SIZE`` wide, ``LINE_WIDTH / 4``
+    thick) or the line as a LINE_LIST (``CONSTRAINT_SIZE`` long), centred at the point of it
+    nearest the link; id 1 ARROW from the link along the force, ``FORCE_SCALE`` m per N.
+
+    """
+    centre = constraint.project_point(position)
+    if constraint.kind == 'plane':
+        surface = _marker(stamp, frame_id, ns, 0, Marker.CUBE, CONSTRAINT_COLOUR,
+                          (CONSTRAINT_SIZE, CONSTRAINT_SIZE, 0.25 * LINE_WIDTH))
+        surface.pose.position = _point3(centre)
+        o = surface.pose.orientation
+        o.x, o.y, o.z, o.w = _quaternion_from_z(constraint.rows[0])
+    else:
+        surface = _marker(stamp, frame_id, ns, 0, Marker.LINE_LIST, LINE_COLOUR,
+                          (0.5 * LINE_WIDTH, 0.0, 0.0))
+        half = 0.5 * CONSTRAINT_SIZE * constraint.direction
+        surface.points = [_point3(centre - half), _point3(centre + half)]
+    arrow = _marker(stamp, frame_id, ns, 1, Marker.ARROW, FORCE_COLOUR,
+                    (0.5 * LINE_WIDTH, LINE_WIDTH, 0.0))
+    arrow.points = [_point3(position),
+                    _point3([p + FORCE_SCALE * f for p, f in zip(position, force)])]
+    return [surface, arrow]
 
 
 def rp_arm_markers(ee, line_x, force, stamp, frame_id, ns='rp'):
