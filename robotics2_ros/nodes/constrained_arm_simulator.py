@@ -57,15 +57,9 @@ Bad input and faults
 import math
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
-from rclpy.time import Time
-from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
 from robotics2_ros.core.constrained.dynamics import constrained_acceleration
@@ -74,18 +68,15 @@ from robotics2_ros.core.constrained.integration import (
 from robotics2_ros.ros.arm_model import DescriptionSource, urdf_specs
 from robotics2_ros.ros.constraint_parameters import (
     build_constraint, build_model, constraint_specs, constraint_state_labels)
-from robotics2_ros.ros.conversions import diagnostic_status, float64_array, InputError, read_array
+from robotics2_ros.ros.conversions import float64_array, InputError, read_array
 from robotics2_ros.ros.parameters import (
     ConfigurationError, declare_parameters, given_names, ParameterSpec)
-from robotics2_ros.ros.plant_timing import PlantClock
-from robotics2_ros.ros.runtime import (
-    create_publisher, executor_parameter, main_for, ThrottledLog)
+from robotics2_ros.ros.plant_node import FixedStepPlant, plant_timing_specs
+from robotics2_ros.ros.runtime import create_publisher, executor_parameter, main_for
 from robotics2_ros.ros.visualization import (
     constraint_markers, marker_specs, MarkerGate, publish_robot_description, serial_arm_markers)
 
 QOS_DEPTH = 10
-#: Rate of the periodic /diagnostics report [Hz] (faults are reported at once as well).
-DIAGNOSTICS_RATE_HZ = 1.0
 INITIAL_NAMES = ('initial_positions', 'initial_velocities')
 
 PARAMETERS = urdf_specs() + constraint_specs() + [
@@ -106,20 +97,7 @@ PARAMETERS = urdf_specs() + constraint_specs() + [
     ParameterSpec('baumgarte_beta', 10.0,
                   'Baumgarte stiffness beta (stabilization baumgarte only)', unit='1/s',
                   low=0.0, low_open=True, read_only=True),
-    ParameterSpec('publish_rate_hz', 100.0,
-                  'rate of the integration ticks and of joint_states/constraint_state (wall)',
-                  unit='Hz', low=1.0, high=1000.0),
-    ParameterSpec('real_time_factor', 1.0,
-                  'simulated seconds per wall second; 0 = as fast as possible', low=0.0,
-                  high=100.0),
-    ParameterSpec('command_timeout', 0.1,
-                  'an effort command older than this (by receipt time) counts as zero; a tick '
-                  'later than this is a stall of this process: one period integrated, the rest '
-                  'dropped as lag, and the effort does not age by it',
-                  unit='s', low=0.0, low_open=True, high=10.0),
-    ParameterSpec('publish_clock', False,
-                  'publish the simulated time on /clock and stamp joint_states with it',
-                  read_only=True),
+] + plant_timing_specs() + [
     ParameterSpec('frame_id', '', 'frame of markers; empty: base_link'),
 ] + marker_specs() + [executor_parameter('single_threaded')]
 
@@ -130,46 +108,32 @@ def mid_positions(chain) -> np.ndarray:
                      if limit.has_position_limits else 0.0 for limit in chain.limits])
 
 
-class ConstrainedArmSimulator(Node):
+class ConstrainedArmSimulator(FixedStepPlant):
     """Real-time plant of a URDF arm held on a plane or a line: effort in, joint_states out."""
 
     def __init__(self):
         super().__init__('constrained_arm_simulator')
         self.chain = None           # UrdfChain, once a description is accepted
-        self.params = declare_parameters(self, PARAMETERS, self._cross_check,
-                                         self._on_change)
-        p = self.params
+        params = declare_parameters(self, PARAMETERS, self._cross_check, self._on_change)
         given = given_names(self)
         self.initial_given = {name: name in given for name in INITIAL_NAMES}
-        self.log = ThrottledLog(self.get_logger())
-        self.diag_name = f'{self.get_fully_qualified_name()}: constrained dynamics'
-        self.paused = False
-        self.fault = None
-        self.clock = PlantClock(p['dt'], time.monotonic())
         self.last_values = None     # constraint_state without the stamp, last published
-
+        self.start_plant(params, params['dt'], None, '')
         self.pub_joints = create_publisher(self, JointState, 'joint_states')
         self.pub_constraint = create_publisher(self, Float64MultiArray, 'constraint_state')
-        self.pub_diag = create_publisher(self, DiagnosticArray, '/diagnostics')
         self.pub_markers = create_publisher(self, MarkerArray, 'markers')
-        self.markers = MarkerGate(p['markers_rate_hz'])
-        self.pub_clock = None
-        if p['publish_clock']:
-            self.pub_clock = create_publisher(self, ClockMessage, '/clock')
-        self.source = DescriptionSource(self, p, self._on_model)
-        if p['robot_description']:
-            self.pub_description = publish_robot_description(self, p['robot_description'])
+        self.markers = MarkerGate(params['markers_rate_hz'])
+        self.source = DescriptionSource(self, params, self._on_model)
+        if params['robot_description']:
+            self.pub_description = publish_robot_description(self, params['robot_description'])
         self.create_subscription(Float64MultiArray, 'effort_commands', self._on_command,
                                  QOS_DEPTH)
-        self.create_service(Trigger, '~/reset', self._on_reset)
-        self.create_service(SetBool, '~/pause', self._on_pause)
-        # Wall-clock timers: with use_sim_time the node's own clock would wait for the /clock
-        # this node publishes.
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.timer = self.create_timer(1.0 / p['publish_rate_hz'], self._on_tick, clock=steady)
-        self.create_timer(1.0 / DIAGNOSTICS_RATE_HZ, self._publish_diagnostics, clock=steady)
 
     # ------------------------------------------------------------------ model
+    def plant_ready(self):
+        """Tell whether a description was accepted."""
+        return self.chain is not None
+
     def _on_model(self, chain):
         """Take a chain (raises ValueError naming the cause to refuse it)."""
         p = self.params
@@ -182,7 +146,12 @@ class ConstrainedArmSimulator(Node):
         q, qdot = self._initial_state(chain, model, integrator)
         self.chain, self.model, self.integrator = chain, model, integrator
         self.labels = constraint_state_labels(model.constraint)
-        self._start_from(q, qdot)
+        self.hardware_id = chain.tip_link
+        self.q, self.qdot = q, qdot
+        self.zero_effort = np.zeros(q.size)
+        self.clear_command()
+        self.fault = None
+        self.clock.restart(time.monotonic())  # the wait for a description is no lag
         c = model.constraint
         vector = c.rows[0] if c.kind == 'plane' else c.direction
         self.get_logger().info(
@@ -219,15 +188,12 @@ class ConstrainedArmSimulator(Node):
             f'qdot by {float(np.max(np.abs(qdot - qdot0))):.3g} at most')
         return q, qdot
 
-    def _start_from(self, q, qdot):
-        self.q, self.qdot = q, qdot
-        n = q.size
-        self.zero = np.zeros(n)
-        self.command = self.zero
-        self.command_time = -math.inf
-        self.applied = self.zero
-        self.fault = None
-        self.clock.restart(time.monotonic())
+    def reset_state(self):
+        """Go back to the initial state (ValueError: it cannot be put on the constraint)."""
+        if self.chain is None:
+            raise ValueError('no robot_description yet')
+        self.q, self.qdot = self._initial_state(self.chain, self.model, self.integrator)
+        return f'reset to q = {self.q.tolist()}, qdot = {self.qdot.tolist()}'
 
     # -------------------------------------------------------------- callbacks
     def _cross_check(self, values):
@@ -247,7 +213,7 @@ class ConstrainedArmSimulator(Node):
 
     def _on_change(self, names):
         if 'publish_rate_hz' in names:
-            self.timer.timer_period_ns = int(1e9 / self.params['publish_rate_hz'])
+            self.set_publish_rate(self.params['publish_rate_hz'])
         if 'markers_rate_hz' in names:
             self.markers.set_rate(self.params['markers_rate_hz'])
         for name in INITIAL_NAMES:
@@ -258,7 +224,7 @@ class ConstrainedArmSimulator(Node):
         if self.chain is None:
             self.log.warn('effort command dropped: no robot_description yet', key='effort_model')
             return
-        n = self.zero.size
+        n = self.zero_effort.size
         try:
             effort = read_array(msg, n, 'effort_commands')
         except InputError as err:
@@ -266,65 +232,10 @@ class ConstrainedArmSimulator(Node):
             self.log.warn(f'effort command dropped: {err} (the previous command is kept)',
                           key=f'effort_{kind}')
             return
-        self.command = effort
-        self.command_time = time.monotonic()
-
-    def _on_tick(self):
-        if self.chain is None:
-            return
-        now = time.monotonic()
-        period = 1e-9 * self.timer.timer_period_ns
-        lifetime = self.params['command_timeout']
-        rtf = self.params['real_time_factor']
-        running = not self.paused and self.fault is None
-        elapsed, stalled = self.clock.tick(now, period, lifetime, rtf, running)
-        if stalled:  # this process did not run: the effort did not age meanwhile
-            self.command_time = min(self.command_time + stalled, now)
-        fresh = now - self.command_time <= lifetime
-        self.applied = self.command if fresh else self.zero
-        if running:
-            self.clock.advance(elapsed, self.clock.deadline(now, period), rtf, self._run)
-        if self.pub_clock is not None:
-            self.pub_clock.publish(ClockMessage(clock=Time(nanoseconds=self.clock.sim_ns())
-                                                .to_msg()))
-        if self.fault is None:
-            self._publish_state()
-
-    def _on_reset(self, _request, response):
-        if self.chain is None:
-            response.success = False
-            response.message = 'reset refused: no robot_description yet'
-            return response
-        try:
-            q, qdot = self._initial_state(self.chain, self.model, self.integrator)
-        except ValueError as err:
-            response.success = False
-            response.message = f'reset refused: {err}'
-            return response
-        had_fault = self.fault is not None
-        self._start_from(q, qdot)
-        response.success = True
-        response.message = (f'reset to q = {q.tolist()}, qdot = {qdot.tolist()}'
-                            + (', fault cleared' if had_fault else ''))
-        self.get_logger().info(response.message)
-        if had_fault:
-            self._publish_diagnostics()
-        return response
-
-    def _on_pause(self, request, response):
-        was_paused = self.paused
-        self.paused = bool(request.data)
-        if was_paused and not self.paused:
-            self.clock.restart(time.monotonic())  # no catch-up on the paused time
-        verb = 'paused' if self.paused else 'running'
-        response.success = True
-        response.message = (('already ' if was_paused == self.paused else '') + verb
-                            + f' at simulated time {self.clock.sim_ns() * 1e-9:.6f} s')
-        self.get_logger().info(response.message)
-        return response
+        self.receive_command(effort)
 
     # ------------------------------------------------------------- simulation
-    def _run(self, count):
+    def integrate(self, count):
         """Integrate ``count`` steps; return how many (fewer: the fault was entered)."""
         q, qdot, effort = self.q, self.qdot, self.applied
         reason, done = None, 0
@@ -342,18 +253,9 @@ class ConstrainedArmSimulator(Node):
                 q, qdot = q_next, qdot_next
                 done += 1
         self.q, self.qdot = q, qdot
-        if reason is None:
-            return count
-        self._enter_fault(reason, done)
+        if reason is not None:
+            self.enter_fault(reason, done)
         return done
-
-    def _enter_fault(self, reason, steps_since_tick=0):
-        self.fault = reason
-        sim_time = (self.clock.steps + steps_since_tick) * self.clock.dt
-        self.get_logger().error(
-            f'integration stopped at simulated time {sim_time:.6f} s with u = '
-            f'{self.applied.tolist()}: {reason}; call ~/reset to recover')
-        self._publish_diagnostics()
 
     def _constraint_values(self):
         """Return h, hdot, lambda per row, T and U at the state under the applied effort."""
@@ -364,19 +266,19 @@ class ConstrainedArmSimulator(Node):
                     + [self.model.kinetic_energy(self.q, self.qdot),
                        self.model.potential_energy(self.q)])
 
-    def _publish_state(self):
+    def publish_state(self):
+        """Publish joint_states, constraint_state and the markers (or enter the fault)."""
         try:
             values = self._constraint_values()
         except (ArithmeticError, ValueError) as err:
-            self._enter_fault(f'the constraint state is not computable: {err}')
+            self.enter_fault(f'the constraint state is not computable: {err}')
             return
         if not all(math.isfinite(v) for v in values):
-            self._enter_fault(f'non-finite constraint state {values}')
+            self.enter_fault(f'non-finite constraint state {values}')
             return
         self.last_values = values
         msg = JointState()
-        clock_ns = None if self.pub_clock is not None else self.get_clock().now().nanoseconds
-        msg.header.stamp = Time(nanoseconds=self.clock.stamp_ns(clock_ns)).to_msg()
+        msg.header.stamp = self.stamp()
         msg.name = list(self.chain.joint_names)
         msg.position = self.q.tolist()
         msg.velocity = self.qdot.tolist()
@@ -401,37 +303,13 @@ class ConstrainedArmSimulator(Node):
         self.pub_markers.publish(array)
 
     # ------------------------------------------------------------ diagnostics
-    def _publish_diagnostics(self):
-        window, achieved, dropped = self.clock.report(time.monotonic())
-        if self.chain is None:
-            level, text = DiagnosticStatus.STALE, 'waiting for robot_description'
-        elif self.fault is not None:
-            level = DiagnosticStatus.ERROR
-            text = f'integration stopped (~/reset): {self.fault}'
-        elif dropped:
-            level = DiagnosticStatus.WARN
-            text = (f'behind real time: {dropped * self.clock.dt:g} s of simulated time '
-                    f'dropped in the last {window:.3g} s')
-        else:
-            level = DiagnosticStatus.OK
-            text = 'paused' if self.paused else 'running'
-        values = dict(zip(self.labels, self.last_values or ())) if self.chain else {}
-        values.update({
-            'simulated_time': self.clock.sim_ns() * 1e-9,
-            'real_time_factor': float(self.params['real_time_factor']),
-            'real_time_factor_achieved': float(achieved),
-            'lag': self.clock.dropped_steps * self.clock.dt,
-            'paused': self.paused,
-            'stabilization': self.params['stabilization'],
-        })
-        hardware = self.chain.tip_link if self.chain else ''
-        array = DiagnosticArray(status=[diagnostic_status(self.diag_name, hardware, level,
-                                                          text, values)])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(array)
+    def diagnostic_values(self):
+        """Return the last constraint_state by label."""
+        return dict(zip(self.labels, self.last_values or ()))
 
-    def on_shutdown(self):
-        """Nothing to stop: the plant just stops publishing."""
+    def diagnostic_settings(self):
+        """Return the drift control."""
+        return {'stabilization': self.params['stabilization']}
 
 
 main = main_for(ConstrainedArmSimulator, 'constrained_arm_simulator')

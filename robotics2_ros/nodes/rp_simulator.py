@@ -57,23 +57,15 @@ Services
 """
 
 import math
-import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
-from rclpy.time import Time
-from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
 from robotics2_ros.ros.parameters import ConfigurationError, declare_parameters, ParameterSpec
-from robotics2_ros.ros.runtime import (
-    create_publisher, executor_parameter, main_for, ThrottledLog)
-from robotics2_ros.ros.conversions import diagnostic_status, float64_array, InputError, read_array
-from robotics2_ros.ros.plant_timing import PlantClock
+from robotics2_ros.ros.runtime import create_publisher, executor_parameter, main_for
+from robotics2_ros.ros.conversions import float64_array, InputError, read_array
+from robotics2_ros.ros.plant_node import FixedStepPlant, plant_timing_specs
 from robotics2_ros.ros.urdf_generator import rp_arm_urdf
 from robotics2_ros.core.rp_dynamics import ConstraintDomainError, Q1_LIMIT, RPArm
 from robotics2_ros.ros.rp_parameters import build_model, RP_JOINT_NAMES, rp_model_specs
@@ -86,10 +78,6 @@ from robotics2_ros.core.rp_integration import (
 QOS_DEPTH = 10
 JOINT_NAMES = RP_JOINT_NAMES
 CONSTRAINT_LABELS = ('h', 'a_qdot', 'lambda', 'kinetic_energy', 'stamp')
-
-#: Rate of the periodic /diagnostics report [Hz] (faults are reported at once as well).
-DIAGNOSTICS_RATE_HZ = 1.0
-
 
 def _exactly_printed_bound(limit):
     """Return the largest float ``<= limit`` that the parameter range text prints exactly.
@@ -125,20 +113,7 @@ PARAMETERS = rp_model_specs() + [
     ParameterSpec('initial_q1_rate', 0.0,
                   'start (and ~/reset) rate of joint 1; q2dot follows from A qdot = 0',
                   unit='rad/s'),
-    ParameterSpec('publish_rate_hz', 100.0,
-                  'rate of the integration ticks and of joint_states/constraint_state (wall)',
-                  unit='Hz', low=1.0, high=1000.0),
-    ParameterSpec('real_time_factor', 1.0,
-                  'simulated seconds per wall second; 0 = as fast as possible', low=0.0,
-                  high=100.0),
-    ParameterSpec('command_timeout', 0.1,
-                  'an effort command older than this (by receipt time) counts as zero; a tick '
-                  'later than this is a stall of this process: one period integrated, the rest '
-                  'dropped as lag, and the effort does not age by it',
-                  unit='s', low=0.0, low_open=True, high=10.0),
-    ParameterSpec('publish_clock', False,
-                  'publish the simulated time on /clock and stamp joint_states with it',
-                  read_only=True),
+] + plant_timing_specs() + [
     ParameterSpec('frame_id', 'base_link', 'frame of markers (the arm base frame)'),
 ] + marker_specs() + [executor_parameter('single_threaded')]
 
@@ -172,52 +147,35 @@ def check_configuration(values: dict):
     return None
 
 
-class RPSimulator(Node):
+class RPSimulator(FixedStepPlant):
     """Real-time plant of the constrained RP arm: effort in, joint_states out."""
+
+    FAULT_TEXT = 'state left the valid domain, integration stopped (~/reset)'
+    FAULT_CLEARED = ', domain error cleared'
 
     def __init__(self):
         super().__init__('rp_simulator')
-        self.params = declare_parameters(self, PARAMETERS, on_change=self._on_parameters_set)
+        params = declare_parameters(self, PARAMETERS, on_change=self._on_parameters_set)
         # The core's joint checks involve read-only parameters and initial_q1(_rate), whose
         # ranges keep them valid at run time: one start-up check here, naming the parameters.
-        reason = check_configuration(self.params)
+        reason = check_configuration(params)
         if reason:
             raise ConfigurationError(reason)
-        p = self.params
+        p = params
         self.arm = build_model(p)
         self.integrator = build_integrator(self.arm, p)
         self.dt = self.integrator.dt
-        self.log = ThrottledLog(self.get_logger())
-        self.diag_name = f'{self.get_fully_qualified_name()}: constrained dynamics'
-
         self.state = initial_state(self.arm, p)
-        self.command = (0.0, 0.0)
-        self.command_time = -math.inf
-        self.applied = (0.0, 0.0)
-        self.paused = False
-        self.fault = None
-        self.clock = PlantClock(self.dt, time.monotonic())
         self.last_values = None     # h, a_qdot, lambda, kinetic_energy last published
+        self.start_plant(p, self.dt, (0.0, 0.0), 'rp_arm')
 
         self.pub_joints = create_publisher(self, JointState, 'joint_states')
         self.pub_constraint = create_publisher(self, Float64MultiArray, 'constraint_state')
-        self.pub_diag = create_publisher(self, DiagnosticArray, '/diagnostics')
         self.pub_markers = create_publisher(self, MarkerArray, 'markers')
         self.markers = MarkerGate(p['markers_rate_hz'])
         self.pub_description = publish_robot_description(self, rp_arm_urdf(self.arm.params))
-        self.pub_clock = None
-        if p['publish_clock']:
-            self.pub_clock = create_publisher(self, ClockMessage, '/clock')
         self.create_subscription(Float64MultiArray, 'effort_commands', self._on_command,
                                  QOS_DEPTH)
-        self.create_service(Trigger, '~/reset', self._on_reset)
-        self.create_service(SetBool, '~/pause', self._on_pause)
-        # Wall-clock timers: with use_sim_time the node's own clock would wait for the /clock
-        # this node publishes.
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.timer = self.create_timer(1.0 / p['publish_rate_hz'], self._on_tick, clock=steady)
-        self.diag_timer = self.create_timer(1.0 / DIAGNOSTICS_RATE_HZ,
-                                            self._publish_diagnostics, clock=steady)
         self.get_logger().info(
             f'rp simulator ready: k = {p["line_x"]:g} m, {p["integrator"]} with '
             f'{p["stabilization"]}, dt = {self.dt:g} s, real-time factor '
@@ -227,7 +185,7 @@ class RPSimulator(Node):
     # ------------------------------------------------------------- callbacks
     def _on_parameters_set(self, names):
         if 'publish_rate_hz' in names:
-            self.timer.timer_period_ns = int(1e9 / self.params['publish_rate_hz'])
+            self.set_publish_rate(self.params['publish_rate_hz'])
         if 'markers_rate_hz' in names:
             self.markers.set_rate(self.params['markers_rate_hz'])
 
@@ -238,63 +196,17 @@ class RPSimulator(Node):
             kind = 'length' if len(msg.data) != 2 else 'value'
             self.log.warn(message=f'effort command dropped: {err}', key=f'effort_{kind}')
             return
-        self.command = (float(tau1), float(f2))
-        self.command_time = time.monotonic()
+        self.receive_command((float(tau1), float(f2)))
 
-    def _on_tick(self):
-        now = time.monotonic()
-        period = 1e-9 * self.timer.timer_period_ns
-        lifetime = self.params['command_timeout']
-        rtf = self.params['real_time_factor']
-        running = not self.paused and self.fault is None
-        elapsed, stalled = self.clock.tick(now, period, lifetime, rtf, running)
-        if stalled:  # this process did not run: the effort did not age meanwhile
-            self.command_time = min(self.command_time + stalled, now)
-        fresh = now - self.command_time <= lifetime
-        self.applied = self.command if fresh else (0.0, 0.0)
-        if running:
-            self.clock.advance(elapsed, self.clock.deadline(now, period), rtf, self._run)
-        if self.pub_clock is not None:
-            self.pub_clock.publish(ClockMessage(clock=Time(nanoseconds=self._sim_ns()).to_msg()))
-        if self.fault is None:
-            self._publish_state()
-
-    def _on_reset(self, _request, response):
-        try:
-            state = initial_state(self.arm, self.params)
-        except ValueError as err:
-            response.success = False
-            response.message = f'reset refused: {err}'
-            return response
-        had_fault = self.fault is not None
+    def reset_state(self):
+        """Go back to the consistent state of initial_q1 and initial_q1_rate (ValueError)."""
+        state = initial_state(self.arm, self.params)
         self.state = state
-        self.fault = None
-        self.command = (0.0, 0.0)
-        self.command_time = -math.inf
-        self.clock.restart(time.monotonic())
-        response.success = True
-        response.message = (f'reset to q = ({state[0]:g} rad, {state[1]:g} m), '
-                            f'qdot = ({state[2]:g} rad/s, {state[3]:g} m/s)'
-                            + (', domain error cleared' if had_fault else ''))
-        self.get_logger().info(response.message)
-        if had_fault:
-            self._publish_diagnostics()
-        return response
-
-    def _on_pause(self, request, response):
-        was_paused = self.paused
-        self.paused = bool(request.data)
-        if was_paused and not self.paused:
-            self.clock.restart(time.monotonic())  # no catch-up on the paused time
-        verb = 'paused' if self.paused else 'running'
-        response.success = True
-        response.message = (('already ' if was_paused == self.paused else '') + verb
-                            + f' at simulated time {self._sim_ns() * 1e-9:.6f} s')
-        self.get_logger().info(response.message)
-        return response
+        return (f'reset to q = ({state[0]:g} rad, {state[1]:g} m), '
+                f'qdot = ({state[2]:g} rad/s, {state[3]:g} m/s)')
 
     # ------------------------------------------------------------ simulation
-    def _run(self, count):
+    def integrate(self, count):
         """Integrate ``count`` steps; return how many (fewer: the fault was entered)."""
         start = self.state
         try:
@@ -310,23 +222,9 @@ class RPSimulator(Node):
             try:
                 self.state = self.integrator.step(self.state, self.applied)
             except ConstraintDomainError as err:
-                self._enter_fault(str(err))
+                self.enter_fault(str(err))
                 return done
         return count
-
-    def _enter_fault(self, reason):
-        self.fault = reason
-        self.get_logger().error(
-            f'integration stopped at simulated time {self._sim_ns() * 1e-9:.6f} s with u = '
-            f'{list(self.applied)}: {reason}; call ~/reset to recover')
-        self._publish_diagnostics()
-
-    def _sim_ns(self):
-        return self.clock.sim_ns()
-
-    def _stamp(self):
-        clock_ns = None if self.pub_clock is not None else self.get_clock().now().nanoseconds
-        return Time(nanoseconds=self.clock.stamp_ns(clock_ns)).to_msg()
 
     def _constraint_values(self):
         """Return ``[h, A qdot, lambda, T]`` at the current state under the applied effort."""
@@ -336,19 +234,20 @@ class RPSimulator(Node):
         lam = self.arm.acceleration(q1, q2, dq1, dq2, *self.applied)[2]
         return [self.arm.constraint(q), a_qdot, float(lam), self.arm.kinetic_energy(q, qdot)]
 
-    def _publish_state(self):
+    def publish_state(self):
+        """Publish joint_states, constraint_state and the markers (or enter the fault)."""
         try:
             values = self._constraint_values()
         except (ArithmeticError, ValueError) as err:
-            self._enter_fault(f'the constraint state is not computable: {err}')
+            self.enter_fault(f'the constraint state is not computable: {err}')
             return
         if not all(math.isfinite(v) for v in list(self.state) + values):
-            self._enter_fault(f'non-finite state {list(self.state)} or constraint state '
-                              f'{values}')
+            self.enter_fault(f'non-finite state {list(self.state)} or constraint state '
+                             f'{values}')
             return
         self.last_values = values
         msg = JointState()
-        msg.header.stamp = self._stamp()
+        msg.header.stamp = self.stamp()
         msg.name = list(JOINT_NAMES)
         msg.position = [float(self.state[0]), float(self.state[1])]
         msg.velocity = [float(self.state[2]), float(self.state[3])]
@@ -363,36 +262,14 @@ class RPSimulator(Node):
                 (values[2], 0.0), msg.header.stamp, self.params['frame_id']))
 
     # ----------------------------------------------------------- diagnostics
-    def _publish_diagnostics(self):
-        window, achieved, dropped = self.clock.report(time.monotonic())
-        rtf = self.params['real_time_factor']
-        if self.fault is not None:
-            level = DiagnosticStatus.ERROR
-            text = f'state left the valid domain, integration stopped (~/reset): {self.fault}'
-        elif dropped:
-            level = DiagnosticStatus.WARN
-            text = (f'behind real time: {dropped * self.dt:g} s of simulated time dropped in '
-                    f'the last {window:.3g} s')
-        else:
-            level = DiagnosticStatus.OK
-            text = 'paused' if self.paused else 'running'
-        values = dict(zip(CONSTRAINT_LABELS, self.last_values or ()))
-        values.update({
-            'simulated_time': self._sim_ns() * 1e-9,
-            'real_time_factor': float(rtf),
-            'real_time_factor_achieved': float(achieved),
-            'lag': self.clock.dropped_steps * self.dt,
-            'paused': self.paused,
-            'integrator': self.integrator.integrator,
-            'stabilization': self.integrator.stabilization.mode,
-        })
-        status = diagnostic_status(self.diag_name, 'rp_arm', level, text, values)
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(array)
+    def diagnostic_values(self):
+        """Return the last constraint_state by label."""
+        return dict(zip(CONSTRAINT_LABELS, self.last_values or ()))
 
-    def on_shutdown(self):
-        """Nothing to stop: the plant just stops publishing."""
+    def diagnostic_settings(self):
+        """Return the integrator and the drift control."""
+        return {'integrator': self.integrator.integrator,
+                'stabilization': self.integrator.stabilization.mode}
 
 
 main = main_for(RPSimulator, 'rp_simulator')
