@@ -89,6 +89,33 @@ def test_config_lists_every_parameter_but_the_arms_initial_state_with_doubles_as
         assert spec.check(value) is None, spec.name
 
 
+def test_a_lines_labels_and_markers_and_a_plane_facing_down():
+    from builtin_interfaces.msg import Time
+    from robotics2_ros.core.constrained.constraints import line, plane
+    from robotics2_ros.ros.constraint_parameters import constraint_state_labels
+    from robotics2_ros.ros.visualization import constraint_markers
+    along_y = line((0.5, 0.0, 0.2), (0.0, 3.0, 0.0))
+    assert ','.join(constraint_state_labels(along_y)) == (
+        'h.normal_1,h.normal_2,hdot.normal_1,hdot.normal_2,lambda.normal_1,lambda.normal_2,'
+        'kinetic_energy,potential_energy,stamp')
+    link = np.array([0.6, 0.3, 0.1])
+    drawn, arrow = constraint_markers(along_y, link, np.array([-2.0, 0.0, 4.0]), Time(), 'b')
+    assert drawn.type == Marker.LINE_LIST and drawn.header.frame_id == 'b'
+    ends = np.array([[p.x, p.y, p.z] for p in drawn.points])
+    # Through the point of the line nearest the link, along y.
+    np.testing.assert_allclose(ends.mean(axis=0), [0.5, 0.3, 0.2], atol=1e-15)
+    assert ends[1, 1] - ends[0, 1] > 0.5 and np.allclose(ends[:, [0, 2]], [[0.5, 0.2]] * 2)
+    np.testing.assert_allclose([[p.x, p.y, p.z] for p in arrow.points],
+                               [link, link + 0.05 * np.array([-2.0, 0.0, 4.0])], atol=1e-15)
+    # A ceiling (normal -z): the box's thin axis still along the normal.
+    (box, _) = constraint_markers(plane((0.0, 0.0, 1.0), (0.0, 0.0, -2.0)), link, np.zeros(3),
+                                  Time(), 'b')
+    o = box.pose.orientation
+    np.testing.assert_allclose(rotate((o.x, o.y, o.z, o.w), (0.0, 0.0, 1.0)), [0, 0, -1.0],
+                               atol=1e-15)
+    assert (box.pose.position.x, box.pose.position.y, box.pose.position.z) == (0.6, 0.3, 1.0)
+
+
 # --------------------------------------------------------------- RP arm against rp_simulator
 def by_step(messages, origin_ns):
     """Return {whole steps since origin: message} (stamps in simulated time, dt = 1 ms)."""
