@@ -319,8 +319,11 @@ def test_the_panda_on_a_table_holds_h_to_1e_12_and_lambda_is_pinocchios_kkt(
     # Paused at the start with the effort applied, then as fast as possible (headless).
     assert probe.call(SetBool, f'{NAME}/pause', SetBool.Request(data=True)).success
     assert probe.call(Trigger, f'{NAME}/reset', Trigger.Request()).success
-    effort.publish(Float64MultiArray(data=tau.tolist()))
-    assert probe.wait_for(lambda: np.array_equal(last(probe, 'joint_states').effort, tau), 10)
+
+    def applied():
+        effort.publish(Float64MultiArray(data=tau.tolist()))
+        return np.array_equal(last(probe, 'joint_states').effort, tau)
+    assert probe.wait_for(applied, 10, period=0.05)
     (result,) = probe.set_parameters(f'{probe.namespace}/{NAME}', {'real_time_factor': 0.0})
     assert result.successful, result.reason
     probe.clear()  # the states before the reset had the same (paused) stamp
@@ -462,6 +465,7 @@ def test_bad_efforts_are_dropped_once_per_kind_an_overflow_faults_and_reset_reco
     assert 'initial state projected onto the plane' in suite.log(NAME)
     effort = probe.publisher('effort_commands', Float64MultiArray)
     probe.wait_for_subscribers(effort)
+    time.sleep(0.5)  # matched on our side may be before the node's side: one message counts
 
     # A valid effort, then bad ones: the valid one stays applied until it times out.
     valid = [0.5, -1.0]
@@ -526,3 +530,17 @@ def test_bad_efforts_are_dropped_once_per_kind_an_overflow_faults_and_reset_reco
     assert all(list(m.effort) == [0.0, 0.0] and m.position == start_state.position
                and not any(m.velocity) for m in joints)
     assert probe.wait_for(lambda: sim_status(probe, DiagnosticStatus.OK), timeout=5)
+
+    # Run time: initial_positions of another length is refused, a read-only one too; an
+    # accepted start is where the next ~/reset goes.
+    node = f'{probe.namespace}/{NAME}'
+    (short,) = probe.set_parameters(node, {'initial_positions': [0.0]})
+    assert not short.successful and 'initial_positions has 1 entries, expected 2' in short.reason
+    (fixed,) = probe.set_parameters(node, {'constraint.normal': [0.0, 1.0, 0.0]})
+    assert not fixed.successful and 'constraint.normal' in fixed.reason
+    (ok,) = probe.set_parameters(node, {'initial_positions': [0.0, 1.0]})
+    assert ok.successful, ok.reason
+    assert probe.call(Trigger, f'{NAME}/reset', Trigger.Request()).success
+    time.sleep(0.1)
+    probe.clear()
+    assert list(probe.wait_for_messages('joint_states', 3)[-1].position) == [0.0, 1.0]
