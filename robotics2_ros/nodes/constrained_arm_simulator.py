@@ -54,7 +54,6 @@ Bad input and faults
     ``~/reset``.
 """
 
-import math
 import time
 
 import numpy as np
@@ -117,7 +116,6 @@ class ConstrainedArmSimulator(FixedStepPlant):
         params = declare_parameters(self, PARAMETERS, self._cross_check, self._on_change)
         given = given_names(self)
         self.initial_given = {name: name in given for name in INITIAL_NAMES}
-        self.last_values = None     # constraint_state without the stamp, last published
         self.start_plant(params, params['dt'], None, '')
         self.pub_joints = create_publisher(self, JointState, 'joint_states')
         self.pub_constraint = create_publisher(self, Float64MultiArray, 'constraint_state')
@@ -257,7 +255,7 @@ class ConstrainedArmSimulator(FixedStepPlant):
             self.enter_fault(reason, done)
         return done
 
-    def _constraint_values(self):
+    def constraint_values(self):
         """Return h, hdot, lambda per row, T and U at the state under the applied effort."""
         with np.errstate(all='ignore'):
             terms = self.model.terms(self.q, self.qdot)
@@ -266,17 +264,12 @@ class ConstrainedArmSimulator(FixedStepPlant):
                     + [self.model.kinetic_energy(self.q, self.qdot),
                        self.model.potential_energy(self.q)])
 
-    def publish_state(self):
-        """Publish joint_states, constraint_state and the markers (or enter the fault)."""
-        try:
-            values = self._constraint_values()
-        except (ArithmeticError, ValueError) as err:
-            self.enter_fault(f'the constraint state is not computable: {err}')
-            return
-        if not all(math.isfinite(v) for v in values):
-            self.enter_fault(f'non-finite constraint state {values}')
-            return
-        self.last_values = values
+    def state_values(self):
+        """Return the positions and velocities."""
+        return self.q.tolist() + self.qdot.tolist()
+
+    def publish_state(self, values):
+        """Publish joint_states, constraint_state (``values`` and the stamp), the markers."""
         msg = JointState()
         msg.header.stamp = self.stamp()
         msg.name = list(self.chain.joint_names)

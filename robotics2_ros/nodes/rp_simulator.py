@@ -166,7 +166,6 @@ class RPSimulator(FixedStepPlant):
         self.integrator = build_integrator(self.arm, p)
         self.dt = self.integrator.dt
         self.state = initial_state(self.arm, p)
-        self.last_values = None     # h, a_qdot, lambda, kinetic_energy last published
         self.start_plant(p, self.dt, (0.0, 0.0), 'rp_arm')
 
         self.pub_joints = create_publisher(self, JointState, 'joint_states')
@@ -226,7 +225,7 @@ class RPSimulator(FixedStepPlant):
                 return done
         return count
 
-    def _constraint_values(self):
+    def constraint_values(self):
         """Return ``[h, A qdot, lambda, T]`` at the current state under the applied effort."""
         q1, q2, dq1, dq2 = self.state
         q, qdot = (q1, q2), (dq1, dq2)
@@ -234,18 +233,12 @@ class RPSimulator(FixedStepPlant):
         lam = self.arm.acceleration(q1, q2, dq1, dq2, *self.applied)[2]
         return [self.arm.constraint(q), a_qdot, float(lam), self.arm.kinetic_energy(q, qdot)]
 
-    def publish_state(self):
-        """Publish joint_states, constraint_state and the markers (or enter the fault)."""
-        try:
-            values = self._constraint_values()
-        except (ArithmeticError, ValueError) as err:
-            self.enter_fault(f'the constraint state is not computable: {err}')
-            return
-        if not all(math.isfinite(v) for v in list(self.state) + values):
-            self.enter_fault(f'non-finite state {list(self.state)} or constraint state '
-                             f'{values}')
-            return
-        self.last_values = values
+    def state_values(self):
+        """Return ``(q1, q2, q1dot, q2dot)``."""
+        return self.state
+
+    def publish_state(self, values):
+        """Publish joint_states, constraint_state (``values`` and the stamp), the markers."""
         msg = JointState()
         msg.header.stamp = self.stamp()
         msg.name = list(JOINT_NAMES)

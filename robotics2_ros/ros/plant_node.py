@@ -14,7 +14,11 @@ effort applied without a fresh command), and implements:
 
 * ``integrate(count)``: integrate ``count`` steps under ``self.applied``; return how many it
   did (fewer: it called ``enter_fault``);
-* ``publish_state()``: publish the state at each tick while not faulted;
+* ``constraint_values()``: the numbers of ``constraint_state`` at the state (ArithmeticError
+  or ValueError: not computable), and ``state_values()``: the state's numbers; both must be
+  finite, or the plant enters the fault instead of publishing;
+* ``publish_state(values)``: publish the state and those values, at each tick while not
+  faulted (``last_values`` holds them for ``/diagnostics``);
 * ``reset_state()``: go back to the initial state, or raise ValueError (refused, nothing
   changed); return the text of the reset;
 * ``diagnostic_values()`` and ``diagnostic_settings()``: key-values for ``/diagnostics``.
@@ -79,6 +83,7 @@ class FixedStepPlant(Node):
         self.paused = False
         self.fault = None
         self.zero_effort = zero_effort
+        self.last_values = None
         self.clear_command()
         self.pub_diag = create_publisher(self, DiagnosticArray, '/diagnostics')
         self.pub_clock = None
@@ -134,7 +139,20 @@ class FixedStepPlant(Node):
             self.pub_clock.publish(ClockMessage(clock=Time(nanoseconds=self.clock.sim_ns())
                                                 .to_msg()))
         if self.fault is None:
-            self.publish_state()
+            self._publish_finite_state()
+
+    def _publish_finite_state(self):
+        try:
+            values = self.constraint_values()
+        except (ArithmeticError, ValueError) as err:
+            self.enter_fault(f'the constraint state is not computable: {err}')
+            return
+        state = self.state_values()
+        if not all(math.isfinite(v) for v in list(state) + list(values)):
+            self.enter_fault(f'non-finite state {list(state)} or constraint state {values}')
+            return
+        self.last_values = values
+        self.publish_state(values)
 
     def stamp(self):
         """Return the stamp of the state published now (simulated time with publish_clock)."""
