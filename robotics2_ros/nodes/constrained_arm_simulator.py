@@ -8,7 +8,8 @@ origin of ``constraint.link`` (default tip_link) on a plane or a line
 (``robotics2_ros.ros.constraint_parameters``).  Vectors are in base_link axes.
 
 Timing, stamps, services
-    As ``rp_simulator`` (``robotics2_ros.ros.plant_timing``): a steady-clock timer at
+    As ``rp_simulator`` (both are ``robotics2_ros.ros.plant_node.FixedStepPlant``, timed by
+    ``robotics2_ros.ros.plant_timing``): a steady-clock timer at
     ``publish_rate_hz`` advances the simulated time by the wall time elapsed times
     ``real_time_factor`` in whole steps of ``dt`` (0: as fast as possible), within half a tick
     period of compute; steps that do not fit are dropped and reported as ``lag``.  The effort
@@ -33,17 +34,20 @@ Refused at start-up (exit 2, one ERROR naming the cause)
     massless are named), a normal or direction of zero length, an initial state that cannot
     be put on the constraint (a surface out of reach), a ``constraint.link`` off the chain,
     initial values of the wrong length.  A description from the topic is refused the same way
-    (logged; the node keeps waiting or keeps its model).
+    (logged; the node keeps waiting or keeps its model); one accepted later replaces the model
+    and starts again from the initial state.  Before the first, nothing is published but
+    STALE on ``/diagnostics``.
 
 Published data
     ``joint_states``: the chain's joints, position [rad or m], velocity and effort = the
     applied effort (zero once timed out).  ``constraint_state``: ``h.<row>`` [m],
     ``hdot.<row>`` [m/s], ``lambda.<row>`` [N] (the exact multiplier at the published state
     under the published effort, without drift-control terms; > 0 pushes the link along the
-    row), ``kinetic_energy`` and ``potential_energy`` [J], and ``stamp``, the header stamp of
-    the joint_states of the same tick (``sec + 1e-9 nanosec`` [s]), by which a subscriber pairs
-    the two.  Rows: ``normal`` for a plane, ``normal_1, normal_2`` for a line.  ``markers``:
-    the chain, the plane (a thin box) or the line, and the force arrow.
+    row), ``kinetic_energy`` and ``potential_energy`` [J] (gravity's, zero at the URDF root's
+    origin), and ``stamp``, the header stamp of the joint_states of the same tick
+    (``sec + 1e-9 nanosec`` [s]), by which a subscriber pairs the two.  Rows: ``normal`` for a
+    plane, ``normal_1, normal_2`` for a line.  ``markers``: the chain, the plane (a thin box)
+    or the line, and the force arrow.
 
 Bad input and faults
     An effort command of the wrong length or with a non-finite value is dropped with a
