@@ -16,6 +16,7 @@ import difflib
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from robotics2_ros.ros.arm_parameters import arm_geometry_specs
+from robotics2_ros.ros.constraint_parameters import constraint_specs
 from robotics2_ros.ros.parameter_sources import (
     base_name, Section, stray_sections, wildcard_only_names)
 from robotics2_ros.ros.rp_parameters import rp_model_specs
@@ -84,6 +85,12 @@ SUITE_NODES: Dict[str, SuiteNode] = {
          'force_integral_limit', 'effort_limit_scale', 'command_timeout', 'stale_input',
          'predict_state', 'watchdog_rate_hz', 'diagnostics_rate_hz', 'executor'),
         shared=('urdf_chain', 'constraint')),
+    'constrained_arm_simulator': SuiteNode(
+        'constrained_arm_simulator',
+        ('initial_positions', 'initial_velocities', 'dt', 'stabilization', 'baumgarte_alpha',
+         'baumgarte_beta', 'publish_rate_hz', 'real_time_factor', 'command_timeout',
+         'publish_clock', 'frame_id', 'executor'),
+        shared=('urdf_chain', 'constraint', 'markers')),
     'command_watchdog': SuiteNode(
         'command_watchdog', ('command_timeout', 'rate_hz', 'num_joints', 'executor')),
 }
