@@ -21,7 +21,6 @@ from robotics2_ros.ros.parameter_sources import (
     base_name, Section, stray_sections, wildcard_only_names)
 from robotics2_ros.ros.rp_parameters import rp_model_specs
 from robotics2_ros.ros.arm_model import arm_model_spec, PLANAR, URDF, urdf_specs
-from robotics2_ros.ros.constraint_parameters import constraint_specs
 from robotics2_ros.ros.stack_parameters import DEFAULT_TASKS, limit_scope, scope_hint, stack_specs
 from robotics2_ros.ros.visualization import marker_specs
 
