@@ -10,7 +10,7 @@ import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, UInt8MultiArray
 
-from executables import executable_path, start, stop, wait_until
+from executables import executable_path, rp_arm_params_file, start, stop, wait_until
 
 pytestmark = pytest.mark.integration
 NAMES = ['joint1', 'joint2', 'joint3']
@@ -307,16 +307,32 @@ def test_invalid_parameters_at_startup_exit_2_naming_the_parameter(tmp_path, nam
 
 def test_every_node_shuts_down_cleanly_on_sigterm_and_sigint(tmp_path):
     import signal
-    for name, args in (('kinematics_node', ()), ('task_priority_controller', ()),
-                       ('arm_simulator', ()), ('rp_simulator', ()), ('command_watchdog', ()),
-                       ('scenario', ('soak', '--wait', '60'))):
+    urdf = ('--params-file', str(rp_arm_params_file(tmp_path / 'rp_arm.yaml')))
+    # (label, executable, arguments, ROS arguments, log text to wait for: '' any).  The URDF
+    # nodes twice: running on a model, and still waiting for one on the topic.
+    for label, name, args, ros_args, until in (
+            ('kinematics_node', 'kinematics_node', (), (), ''),
+            ('task_priority_controller', 'task_priority_controller', (), (), ''),
+            ('arm_simulator', 'arm_simulator', (), (), ''),
+            ('rp_simulator', 'rp_simulator', (), (), ''),
+            ('rp_hybrid_controller', 'rp_hybrid_controller', (), (), ''),
+            ('constrained_arm_simulator', 'constrained_arm_simulator', (), urdf, 'ready'),
+            ('constrained_arm_simulator_waiting', 'constrained_arm_simulator', (), (),
+             'waiting for robot_description'),
+            ('hybrid_force_controller', 'hybrid_force_controller', (), urdf, 'ready'),
+            ('hybrid_force_controller_waiting', 'hybrid_force_controller', (), (),
+             'waiting for robot_description'),
+            ('command_watchdog', 'command_watchdog', (), (), ''),
+            ('scenario', 'scenario', ('soak', '--wait', '60'), (), '')):
         for sig in (signal.SIGINT, signal.SIGTERM):
-            log = tmp_path / f'{name}-{sig}.log'
-            proc = start(name, *args, ros_args=['-r', f'__ns:=/sig_{name}'], log_path=log)
+            log = tmp_path / f'{label}-{sig}.log'
+            proc = start(name, *args, ros_args=['-r', f'__ns:=/sig_{label}', *ros_args],
+                         log_path=log)
             # The node logs once it is built, after its signal handlers are in place; a fixed
             # sleep could signal a process still importing on a loaded machine.
-            assert wait_until(lambda log=log, proc=proc: log.read_text().strip()
-                              or proc.poll() is not None, 30)
+            assert wait_until(lambda log=log, proc=proc, until=until: (
+                until in log.read_text() and log.read_text().strip())
+                or proc.poll() is not None, 30)
             assert proc.poll() is None, log.read_text()
             assert stop(proc, sig) == 0, log.read_text()
             assert 'Traceback' not in log.read_text()

@@ -1,4 +1,8 @@
-"""Faults: kill -9 any node of the running 3R suite, then start it again."""
+"""Faults: kill -9 any node of a running loop, then start it again.
+
+The 3R suite (with the RP simulator beside it), and the URDF arm's loop: constrained_arm_simulator
+and hybrid_force_controller on the RP arm's URDF held on its line.
+"""
 
 import math
 import signal
@@ -11,9 +15,13 @@ import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, UInt8MultiArray
 
+from executables import rp_arm_params_file
+
 pytestmark = pytest.mark.integration
 NODES = ('arm_simulator', 'task_priority_controller', 'kinematics_node', 'rp_simulator')
 RP_NS_SUFFIX = '/rp'
+URDF_LOOP = ('constrained_arm_simulator', 'hybrid_force_controller')
+PRESS = 5.0  # [N], lambda_d: the controller's efforts are not zero while it serves it
 
 
 class Driver:
@@ -110,3 +118,63 @@ def test_kill_9_one_node_then_restart_it(probe, suite, victim):
         assert resumed, f'the suite did not resume after restarting {victim}'
     finally:
         driver.stop()
+
+
+def pressing_efforts(msgs):
+    return [m for m in msgs if np.max(np.abs(m.data)) > 1e-3]
+
+
+def applied_efforts(states):
+    return [s for s in states if np.max(np.abs(s.effort)) > 1e-3]
+
+
+@pytest.mark.parametrize('victim', URDF_LOOP)
+def test_kill_9_one_node_of_the_urdf_loop_then_restart_it(probe, suite, tmp_path, victim):
+    params = rp_arm_params_file(tmp_path / 'rp_arm.yaml')
+    for name in URDF_LOOP:
+        suite.start(name, params_file=params)
+    probe.subscribe('joint_states', JointState, depth=1000)
+    probe.subscribe('effort_commands', Float64MultiArray, depth=1000)
+    force = probe.publisher('contact_force_desired', Float64)
+    twist = probe.publisher('tangent_velocity_desired', TwistStamped)
+    probe.wait_for_subscribers(force, timeout=20)
+    probe.wait_for_subscribers(twist, timeout=20)
+    running = threading.Event()
+    running.set()
+
+    def drive():  # lambda_d and a zero tangent velocity at 50 Hz: always fresh
+        while running.is_set():
+            force.publish(Float64(data=PRESS))
+            twist.publish(TwistStamped())
+            time.sleep(0.02)
+    driver = threading.Thread(target=drive, daemon=True)
+    driver.start()
+    try:
+        assert probe.wait_for(lambda: applied_efforts(recent(probe, 'joint_states', 0.5)), 20), \
+            'the loop never pressed'
+        proc = suite.procs[victim][0]
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(5)
+        time.sleep(1.0)
+        (other,) = [n for n in URDF_LOOP if n != victim]
+        assert suite.procs[other][0].poll() is None, f'{other} died with {victim}'
+        window = 0.5
+        if victim == 'constrained_arm_simulator':
+            # joint_states missing: the controller's watchdog sends zero efforts.
+            efforts = recent(probe, 'effort_commands', window)
+            assert efforts and not pressing_efforts(efforts), 'the controller kept pressing'
+            assert all(np.all(np.isfinite(m.data)) for m in efforts)
+        else:
+            # The plant keeps publishing, and applies zero effort once the last one timed out.
+            states = recent(probe, 'joint_states', window)
+            assert len(states) > 20
+            assert not applied_efforts(states), 'the effort of a dead controller was kept'
+            assert all(np.all(np.isfinite(s.position)) for s in states)
+        suite.start(victim, params_file=params)
+        resumed = probe.wait_for(
+            lambda: pressing_efforts(recent(probe, 'effort_commands', 0.3))
+            and applied_efforts(recent(probe, 'joint_states', 0.3)), timeout=20)
+        assert resumed, f'the loop did not resume after restarting {victim}'
+    finally:
+        running.clear()
+        driver.join(2)

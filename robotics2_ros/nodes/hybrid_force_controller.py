@@ -30,7 +30,8 @@ pressing; status halted), ``zero_task`` lets only the stale input count as absen
 ``joint_states`` the node cannot use, or a state the law cannot answer, gives zero effort and a
 throttled error; huge desired values give efforts clamped to the URDF's effort limits
 (reported); while joint_states are missing for longer than ``command_timeout`` a watchdog sends
-zero effort; a zero effort goes out on shutdown.
+zero effort; a zero effort goes out on shutdown.  A normal or direction of zero length stops
+the node at start-up (exit 2, naming it), with or without a description.
 """
 
 import math
@@ -49,7 +50,8 @@ from std_msgs.msg import Float64, Float64MultiArray
 from robotics2_ros.core.constrained.hybrid_control import (
     ForceControlSettings, HELD, HybridForceLaw, predicted_state, SATURATED, SINGULAR)
 from robotics2_ros.ros.arm_model import DescriptionSource, urdf_specs
-from robotics2_ros.ros.constraint_parameters import build_model, constraint_specs
+from robotics2_ros.ros.constraint_parameters import (
+    build_constraint, build_model, constraint_specs)
 from robotics2_ros.ros.control_timing import ControlStep, StallClock
 from robotics2_ros.ros.conversions import (
     diagnostic_status, float64_array, InputError, JointStateReader, read_finite, stamp_ns)
@@ -160,12 +162,26 @@ def _stamp_s(stamp) -> Optional[float]:
     return stamp.sec + 1e-9 * stamp.nanosec
 
 
+def _constraint_problem(values) -> Optional[str]:
+    """Return why the plane or line of ``values`` is refused, or None.
+
+    It needs no arm: checked before the description arrives, so a zero normal stops the node
+    at start-up instead of refusing every description to come (as constrained_arm_simulator).
+    """
+    try:
+        build_constraint(values)
+    except ConfigurationError as err:
+        return str(err)
+    return None
+
+
 class HybridForceController(Node):
     """Hybrid force/motion controller of a URDF arm whose link is held on a plane or line."""
 
     def __init__(self):
         super().__init__('hybrid_force_controller')
-        self.params = declare_parameters(self, PARAMETERS, on_change=self._on_parameters_set)
+        self.params = declare_parameters(self, PARAMETERS, _constraint_problem,
+                                         self._on_parameters_set)
         p = self.params
         self.log = ThrottledLog(self.get_logger())
         self.freshness = InputFreshness(INPUTS, p['command_timeout'], p['stale_input'])
