@@ -84,16 +84,21 @@ RP_ARM_PARAMETERS = {'tip_link': 'rp_end_effector', 'constraint.type': 'plane',
                      'constraint.point': [1.0, 0.0, 0.0], 'constraint.normal': [1.0, 0.0, 0.0]}
 
 
-def rp_arm_params_file(path, node: str = '**', **values) -> Path:
-    """Write ``/<node>: ros__parameters:`` with the RP arm's URDF (a block scalar) at ``path``.
+def rp_arm_section(node: str = '**', **values) -> str:
+    """Return a params-file section ``/<node>:`` with the RP arm's URDF (a block scalar).
 
-    ``values`` (dotted names) go over RP_ARM_PARAMETERS; returns ``path``.
+    ``values`` (dotted names) go over RP_ARM_PARAMETERS.
     """
     import yaml
     params = {**RP_ARM_PARAMETERS, **values}
     body = '\n'.join('    ' + line
                      for line in yaml.safe_dump(params, default_flow_style=None).splitlines())
     xml = '\n'.join('      ' + line for line in RP_ARM_URDF.read_text().splitlines())
+    return f'/{node}:\n  ros__parameters:\n    robot_description: |\n{xml}\n{body}\n'
+
+
+def rp_arm_params_file(path, node: str = '**', **values) -> Path:
+    """Write ``rp_arm_section(node, **values)`` at ``path``; return ``path``."""
     path = Path(path)
-    path.write_text(f'/{node}:\n  ros__parameters:\n    robot_description: |\n{xml}\n{body}\n')
+    path.write_text(rp_arm_section(node, **values))
     return path

@@ -287,6 +287,11 @@ STARTUP_ERRORS = [
     ('arm_simulator', ['-p', 'rate_hz:=0.0'], 'rate_hz'),
     ('command_watchdog', ['-p', 'command_timeout:=0.0'], 'command_timeout'),
     ('command_watchdog', ['-p', 'num_joints:=-1'], 'num_joints'),
+    # Without a robot_description: these need no arm, so the node does not wait for one.
+    ('constrained_arm_simulator', ['-p', 'dt:=0.0'], 'dt'),
+    ('hybrid_force_controller', ['-p', 'velocity_gain:=-1.0'], 'velocity_gain'),
+    ('hybrid_force_controller', ['-p', 'constraint.normal:=[0.0, 0.0, 0.0]'],
+     'constraint.normal'),
 ]
 
 

@@ -8,14 +8,18 @@ suite starts every node; ``allow_unknown_parameters: true`` turns the refusal in
 
 import pytest
 
-from executables import exit_code_and_log, wait_until
+from executables import exit_code_and_log, rp_arm_section, wait_until
 
 pytestmark = pytest.mark.integration
 
 READY = {'kinematics_node': 'kinematics ready', 'task_priority_controller': 'controller ready',
          'arm_simulator': 'arm simulator ready', 'rp_simulator': 'rp simulator ready',
          'rp_hybrid_controller': 'rp hybrid controller ready',
+         'constrained_arm_simulator': 'constrained arm simulator ready',
+         'hybrid_force_controller': 'hybrid force controller ready',
          'command_watchdog': 'command watchdog ready'}
+#: The nodes that need an arm's URDF to get ready (given the RP arm's, rp_arm_section).
+URDF_NODES = ('constrained_arm_simulator', 'hybrid_force_controller')
 NODE_NAMES = {'kinematics_node': 'kinematics'}
 
 
@@ -61,6 +65,8 @@ def started(suite, executable, **kwargs):
     ('arm_simulator', 'rate_hx', 'rate_hz'),
     ('rp_simulator', 'integrater', 'integrator'),
     ('rp_hybrid_controller', 'velocity_gian', 'velocity_gain'),
+    ('constrained_arm_simulator', 'stabilisation', 'stabilization'),
+    ('hybrid_force_controller', 'force_integral_gian', 'force_integral_gain'),
 ])
 def test_an_unknown_parameter_on_the_command_line_stops_the_node_naming_the_nearest(
         tmp_path, namespace, executable, typo, nearest):
@@ -120,7 +126,13 @@ SHARED = """
 
 @pytest.mark.parametrize('executable', sorted(READY))
 def test_a_wildcard_section_for_the_whole_suite_starts_every_node(suite, tmp_path, executable):
-    text = started(suite, executable, params_file=write(tmp_path, SHARED))
+    shared = SHARED
+    if executable in URDF_NODES:
+        # Its arm in its own section; there the simulator's initial_positions too: the planar
+        # stack's five are not the RP arm's two (rightly refused).
+        start = {'initial_positions': [0.3, 1.2]} if 'simulator' in executable else {}
+        shared += rp_arm_section(f'**/{executable}', **start)
+    text = started(suite, executable, params_file=write(tmp_path, shared))
     assert 'unknown' not in text and 'WARN' not in text, text
 
 
@@ -191,6 +203,8 @@ def test_a_limit_switched_on_without_its_value_stops_the_controller(tmp_path, na
     ('task_priority_controller', 'joint_limits.joint2.has_position_limits', '1.0', 'bool'),
     ('arm_simulator', 'initial_positions', '0.5', 'double array'),
     ('rp_simulator', 'gravity', 'down', 'double array'),
+    ('constrained_arm_simulator', 'constraint.normal', 'up', 'double array'),
+    ('hybrid_force_controller', 'hold_start_posture', '1.0', 'bool'),
 ])
 def test_a_wrong_type_stops_the_node_naming_the_parameter_and_the_type(
         tmp_path, namespace, executable, name, value, expected):
