@@ -20,8 +20,12 @@ def test_readme_parameter_tables_are_generated_from_the_code():
     result = subprocess.run([sys.executable, str(REPO / 'scripts/readme_tables.py'), '--check'],
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stdout + result.stderr
-    for module in ('kinematics_node', 'task_priority_controller', 'arm_simulator',
-                   'rp_simulator'):
+    # Every node has one: the check above regenerates only the tables the README has.
+    for target in declared_executables().values():
+        if not target.startswith('robotics2_ros.nodes.'):
+            continue
+        module = target.split(':')[0].rsplit('.', 1)[1]
+        assert f'<!-- parameters:{module} -->' in README, f'{module} has no parameter table'
         block = README.split(f'<!-- parameters:{module} -->')[1].split('<!-- /parameters')[0]
         assert block.count('\n|') > 3, f'{module} table is empty'
 
