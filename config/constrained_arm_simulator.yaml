@@ -24,6 +24,7 @@
     baumgarte_alpha: 10.0       # [1/s], baumgarte only
     baumgarte_beta: 10.0        # [1/s], baumgarte only
     publish_clock: false        # true: /clock with the simulated time, stamps in it
+    start_paused: false         # true: held until ~/pause false (a controller takes over first)
     # Run time (settable).
     publish_rate_hz: 100.0      # [Hz] ticks and joint_states, wall time
     real_time_factor: 1.0       # simulated s per wall s, 0 = as fast as possible

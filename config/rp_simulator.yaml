@@ -17,6 +17,7 @@
     baumgarte_alpha: 10.0       # [1/s], baumgarte only
     baumgarte_beta: 10.0        # [1/s], baumgarte only
     publish_clock: false        # true: /clock with the simulated time, stamps in it
+    start_paused: false         # true: held until ~/pause false (a controller takes over first)
     # Run time (settable; initial_* take effect at the next ~/reset).
     initial_q1: 0.0             # [rad], |q1| <= 1.57079 (pi/2 - 1e-6 rounded down)
     initial_q1_rate: 0.0        # [rad/s]; q2dot from A qdot = 0

@@ -363,7 +363,7 @@ def without_inertial(xml, link):
 
 REFUSALS = {
     'massless link': (rp_params(robot_description=without_inertial(RP_URDF, 'rp_link2')),
-                      ('mass matrix B(q) is singular', 'rp_joint2')),
+                      ('rp_joint2', 'have no inertia')),
     'zero normal': (rp_params(**{'constraint.normal': [0.0, 0.0, 0.0]}),
                     ('constraint.normal', 'zero length')),
     'zero direction': (rp_params(**{'constraint.type': 'line',

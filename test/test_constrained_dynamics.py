@@ -265,3 +265,21 @@ def test_panda_stays_on_its_plane_within_1e_12_over_600_s_headless(panda):
             worst = max(worst, abs(position[2] - 0.3))
     assert worst <= 1e-12, worst
     assert abs(model.position_terms(q).residual[0]) <= 1e-12
+
+
+def test_a_chain_link_without_inertia_is_refused_naming_its_joint():
+    # panda_link3 without <inertial>: B stays positive definite (the links further out span
+    # joint 3's motion), yet the description forgot a body, and the model says which.
+    from xml.etree import ElementTree
+    root = ElementTree.fromstring(PANDA.read_text())
+    for link in root.findall('link'):
+        if link.get('name') == 'panda_link3':
+            for inertial in link.findall('inertial'):
+                link.remove(inertial)
+    chain = load_chain(ElementTree.tostring(root, encoding='unicode'), 'panda_link0', TCP)
+    model = SerialArmModel(chain.arm, TCP, plane((0, 0, 0.4), (0, 0, 1)))
+    np.linalg.cholesky(model.inertia(PANDA_Q0))  # B is still invertible
+    with pytest.raises(ValueError, match='panda_joint3 have no inertia'):
+        model.check_inertia(PANDA_Q0)
+    SerialArmModel(load_chain(PANDA.read_text(), 'panda_link0', TCP).arm, TCP,
+                   plane((0, 0, 0.4), (0, 0, 1))).check_inertia(PANDA_Q0)  # the whole Panda

@@ -342,6 +342,8 @@ def test_demo_rp_segment_slides_along_the_line_and_back_pressing_as_asked(demo_r
     # an older answer, or integrated off the period, shows the drift of those steps, 5.6e-3 N
     # seen in CI).
     assert summary['max_force_error'] <= 5e-3, summary
+    # The loop closed on schedule for most answers (27 % off seen under three busy loops).
+    assert summary['off_schedule'] < summary['graded'], summary
     assert summary['max_line_velocity_error'] <= 5e-3, summary
     assert 'RP hybrid control' in (out / 'summary.md').read_text()
 
@@ -658,6 +660,8 @@ def test_rp_tracking_grades_the_force_at_the_tick_that_applied_the_answer_on_sch
     # interval after tick 200 is 5 ms), 250 (lost) and 299 (no next tick).
     assert graded.off_schedule == 5, graded
     assert graded.max_force_error < 1e-12, graded
+    # Reported beside: the two-tick-late effort's 7 mN.
+    assert graded.max_force_error_with_off_schedule == pytest.approx(7e-3)
     assert graded.graded == 300 - 50 - 5
     unaware = rp_tracking(records, [])  # the check can fail: the controller's own lambda
     assert unaware.max_force_error == pytest.approx(1.0)

@@ -313,3 +313,13 @@ def test_for_any_numbers_the_law_returns_a_finite_effort_within_the_limits(
     assert cmd.status in (OK, SATURATED, SINGULAR, HELD)
     if cmd.status == HELD:
         assert cmd.message and cmd.effort == (0.0,) * 7
+
+
+def test_an_arm_with_fewer_joints_than_the_stacks_rows_is_refused():
+    # Six rows (the constraint, the tangent, the orientation held) need six joints: the RP
+    # arm's URDF on its line (2 joints) would answer 'singular' at every state; it is refused
+    # with the reason instead (rp_hybrid_controller is that arm's law).
+    chain = load_chain((REPO / 'urdf/rp_arm.urdf').read_text(), '', 'rp_end_effector')
+    model = SerialArmModel(chain.arm, 'rp_end_effector', plane((1.0, 0, 0), (1.0, 0, 0)))
+    with pytest.raises(ValueError, match='needs as many joints: this chain has 2'):
+        HybridForceLaw(model)

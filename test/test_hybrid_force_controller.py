@@ -6,8 +6,8 @@ efforts the node sends.  Oracle: Pinocchio's KKT forward dynamics of the plant u
 effort at that state (``test_hybrid_force_control.kkt_plant``, the constraint rows built in the
 test), which give the plane's force ``lambda`` and the hand's tangential acceleration: served,
 ``lambda = lambda_d`` and ``a_t = kd (v_d - v)``; halted, ``lambda = 0`` and ``a_t = -kd v``.
-The in-the-loop test against ``constrained_arm_simulator`` (the issue's 1 kHz target) waits for
-that simulator.
+The in-the-loop test against ``constrained_arm_simulator`` (the issue's 1 kHz target) is
+``test_hybrid_force_in_the_loop.py``.
 """
 
 import math

@@ -46,7 +46,7 @@ DIAGNOSTICS_RATE_HZ = 1.0
 
 
 def plant_timing_specs() -> list:
-    """Return ``publish_rate_hz``, ``real_time_factor``, ``command_timeout``, ``publish_clock``."""
+    """Return the timing parameters: rate, real-time factor, command timeout, clock, pause."""
     return [
         ParameterSpec('publish_rate_hz', 100.0,
                       'rate of the integration ticks and of joint_states/constraint_state '
@@ -61,6 +61,10 @@ def plant_timing_specs() -> list:
                       unit='s', low=0.0, low_open=True, high=10.0),
         ParameterSpec('publish_clock', False,
                       'publish the simulated time on /clock and stamp joint_states with it',
+                      read_only=True),
+        ParameterSpec('start_paused', False,
+                      'start paused (the initial state held and published) until ~/pause '
+                      'false: a controller can take over an arm under gravity before it moves',
                       read_only=True),
     ]
 
@@ -80,7 +84,7 @@ class FixedStepPlant(Node):
         self.log = ThrottledLog(self.get_logger())
         self.diag_name = f'{self.get_fully_qualified_name()}: constrained dynamics'
         self.clock = PlantClock(dt, time.monotonic())
-        self.paused = False
+        self.paused = bool(params['start_paused'])
         self.fault = None
         self.zero_effort = zero_effort
         self.last_values = None

@@ -69,7 +69,7 @@ SUITE_NODES: Dict[str, SuiteNode] = {
         'rp_simulator',
         ('dt', 'integrator', 'stabilization', 'baumgarte_alpha', 'baumgarte_beta', 'initial_q1',
          'initial_q1_rate', 'publish_rate_hz', 'real_time_factor', 'command_timeout',
-         'publish_clock', 'frame_id', 'executor'),
+         'publish_clock', 'start_paused', 'frame_id', 'executor'),
         shared=('rp_model', 'markers')),
     'rp_hybrid_controller': SuiteNode(
         'rp_hybrid_controller',
@@ -88,7 +88,7 @@ SUITE_NODES: Dict[str, SuiteNode] = {
         'constrained_arm_simulator',
         ('initial_positions', 'initial_velocities', 'dt', 'stabilization', 'baumgarte_alpha',
          'baumgarte_beta', 'publish_rate_hz', 'real_time_factor', 'command_timeout',
-         'publish_clock', 'frame_id', 'executor'),
+         'publish_clock', 'start_paused', 'frame_id', 'executor'),
         shared=('urdf_chain', 'constraint', 'markers')),
     'command_watchdog': SuiteNode(
         'command_watchdog', ('command_timeout', 'rate_hz', 'num_joints', 'executor')),

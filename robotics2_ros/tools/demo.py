@@ -483,6 +483,16 @@ class Demo:
                    30.0, f'the plant and the controller in {ns} to connect')
         self._wait(lambda: all(self._recorder_has(t) for t in wipe_demo.recorded_topics()),
                    30.0, "the recorder to subscribe to the wipe part's topics")
+        # The plant starts paused; the controller answers its held state (gravity
+        # compensated) before it runs.
+        self._wait(self.wipe_node.pause_client.service_is_ready, 30.0,
+                   "the wipe plant's pause service")
+        self._spin_for(0.5)
+        future = self.wipe_node.resume_plant()
+        self._wait(future.done, 10.0, 'the wipe plant to resume')
+        if not future.result().success:
+            raise DemoError(f'constrained_arm_simulator/pause failed: '
+                            f'{future.result().message}')
         duration = wipe_demo.play_seconds()
         print(f'[demo] segment wipe (Panda on a table, {wipe_demo.FORCES[0]:g} N then '
               f'{wipe_demo.FORCES[1]:g} N along a circle of {wipe_demo.RADIUS} m): '

@@ -116,6 +116,9 @@ class RPTracking:
     interruptions: int = 0
     stale: int = 0
     off_schedule: int = 0
+    #: The largest |lambda - lambda_d| [N] over the off-schedule answers too (what a late
+    #: answer or an irregular tick did to the force): reported, not held to the bound.
+    max_force_error_with_off_schedule: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -173,6 +176,7 @@ def rp_tracking(records: Sequence[tuple], zero_effort_times: Sequence[float] = (
     """
     out = RPTracking()
     following = _next_ticks(ticks)
+    late = []  # force errors of the off-schedule answers
     force, velocity = [], []
     last_refs, since = None, -math.inf
     zeros = np.asarray(zero_effort_times, dtype=float)
@@ -211,6 +215,8 @@ def rp_tracking(records: Sequence[tuple], zero_effort_times: Sequence[float] = (
             if (tick is None or not on_time
                     or tick.effort != (values.get('tau1'), values.get('f2'))):
                 out.off_schedule += 1
+                if tick is not None and lam_d is not None and not math.isnan(tick.lam):
+                    late.append(tick.lam - lam_d)
                 continue
             lam = tick.lam
         if lam_d is None or v_d is None or math.isnan(lam) or math.isnan(ydot):
@@ -218,6 +224,8 @@ def rp_tracking(records: Sequence[tuple], zero_effort_times: Sequence[float] = (
         force.append(lam - lam_d)
         velocity.append(abs(ydot - v_d))
     out.graded = len(force)
+    if force or late:
+        out.max_force_error_with_off_schedule = float(np.max(np.abs(force + late)))
     if force:
         out.max_force_error = float(np.max(np.abs(force)))
         out.rms_force_error = float(np.sqrt(np.mean(np.square(force))))
@@ -257,13 +265,14 @@ class DemoSummary:
             rows += ['', '| RP hybrid control | samples | graded (references steady '
                      f'{RP_SETTLE_S:g} s) | max abs(lambda - lambda_d) [N] | rms [N] | '
                      'max abs(ydot - v_d) [m/s] | saturated | held | interruptions | '
-                     'stale | off schedule |',
-                     '|---|---|---|---|---|---|---|---|---|---|---|',
+                     'stale | off schedule | max abs(lambda - lambda_d) with them [N] |',
+                     '|---|---|---|---|---|---|---|---|---|---|---|---|',
                      f'| rp_hybrid_controller | {tracking.samples} | {tracking.graded} | '
                      f'{tracking.max_force_error:.2e} | {tracking.rms_force_error:.2e} | '
                      f'{tracking.max_line_velocity_error:.2e} | {tracking.saturated} | '
                      f'{tracking.held} | {tracking.interruptions} | {tracking.stale} | '
-                     f'{tracking.off_schedule} |']
+                     f'{tracking.off_schedule} | '
+                     f'{tracking.max_force_error_with_off_schedule:.2e} |']
         return '\n'.join(rows)
 
     def to_json(self) -> str:
@@ -377,8 +386,9 @@ def summarize(records, ns_3r: str = '/arm3r', ns_rp: str = '/rp',
             summary.rp_max_abs_h = max(summary.rp_max_abs_h, abs(h))
             summary.rp_max_abs_a_qdot = max(summary.rp_max_abs_a_qdot, abs(a_qdot))
             summary.rp_max_abs_lambda = max(summary.rp_max_abs_lambda, abs(lam))
-            if len(msg.data) > 4:
-                rp_lambda[msg.data[4]] = lam
+            labels = msg.layout.dim[0].label.split(',') if msg.layout.dim else []
+            if 'stamp' in labels and labels.index('stamp') < len(msg.data):
+                rp_lambda[msg.data[labels.index('stamp')]] = lam
         elif topic == f'{ns_rp}/joint_states':
             if len(msg.effort) and not any(msg.effort):
                 rp_zero_effort.append(t)

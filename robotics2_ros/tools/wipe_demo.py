@@ -8,7 +8,8 @@ presses it down while it slides.  The demo's own node (``WipeNode``) plays, at `
 * the contact force ``lambda_d`` [N] (the table's push on the hand along its normal, up: a
   press is > 0): ``FORCES[0]`` from the start, then a half-cosine ramp to ``FORCES[1]``;
 * the tangent velocity of a circle of radius ``RADIUS`` (one turn per ``PERIOD`` s, the hand
-  starting on it), a wiping motion: one turn at the first force, one at the second.
+  starting on it), a wiping motion: one turn at the first force, one at the second; the turn
+  rate rises and falls along half cosines over ``RAMP`` s (a step of v_d is a kick of kd |v|).
 
 The recorder keeps the plant's joint_states and constraint_state and the played references;
 this module grades them with the core's own model of the arm (the hand's velocity and
@@ -24,6 +25,7 @@ from geometry_msgs.msg import TwistStamped
 import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float64
+from std_srvs.srv import SetBool
 
 from robotics2_ros.tools import urdf_demo
 
@@ -38,36 +40,60 @@ PERIOD = 4.0                     # s, one turn
 SETTLE = 1.0                     # s, pressing still before the first turn
 RAMP = 0.5                       # s, the half-cosine from one force to the next
 RATE_HZ = 50.0                   # Hz, the references' publishing rate
-PLANT_RATE_HZ = 250.0            # Hz, the plant's ticks (1 ms steps) and the controller's loop
+PLANT_RATE_HZ = 500.0            # Hz, the plant's ticks (1 ms steps) and the controller's loop
 INPUT_TIMEOUT = 0.5              # s, the controller's input timeout (a hiccup of the player)
+#: 1/s, the controller's kd on the tangent velocity: the circle's v_d turns at 2 pi / PERIOD,
+#: and without a feed-forward of its derivative the velocity lags by about |v| omega / kd
+#: (0.01 m/s at the default 20 1/s, 5 mm/s here; 60 1/s at 250 Hz oscillated, measured).
+VELOCITY_GAIN = 40.0
 #: s, a force sample is graded once lambda_d has held this long (the law's transient).
 GRADE_SETTLE = 0.5
+#: s, the plant holds an effort this long: a stall of the controller (a loaded machine) then
+#: leaves the arm on its last effort rather than on none, which under gravity drops it.
+PLANT_COMMAND_TIMEOUT = 0.25
+#: s, a gap this long between two efforts is an interruption of the loop (25 periods): no
+#: sample is graded from it to ``RECOVERY`` after it, nor near a tick that applied none.
+STALL = 0.05
+RECOVERY = 0.5
 FORCE_TOPIC = 'contact_force_desired'
 VELOCITY_TOPIC = 'tangent_velocity_desired'
 
 
 def play_seconds() -> float:
-    """Return how long the references are played [s]: settle, two turns, a short stop."""
-    return SETTLE + 2.0 * PERIOD + 0.5
+    """Return how long the references are played [s]: settle, two turns, the stop, a rest."""
+    return SETTLE + 2.0 * PERIOD + RAMP + 0.5
+
+
+def _smooth(x: float) -> float:
+    """Return the half-cosine rise from 0 at ``x <= 0`` to 1 at ``x >= 1``."""
+    return 0.5 * (1.0 - math.cos(math.pi * min(max(x, 0.0), 1.0)))
+
+
+def _phase(turn: float) -> tuple:
+    """Return (phase [rad], rate [rad/s]) ``turn`` s into the turns: ramps at both ends."""
+    omega = 2.0 * math.pi / PERIOD
+    total = 2.0 * PERIOD
+    # The rate omega * rise(t) * fall(t); its integral by the trapezoid's pieces: a half
+    # cosine ramp of length RAMP integrates to omega * RAMP / 2.
+    if turn <= 0.0 or turn >= total + RAMP:
+        return (0.0 if turn <= 0.0 else omega * total), 0.0
+    if turn < RAMP:
+        x = turn / RAMP
+        return omega * RAMP * (x - math.sin(math.pi * x) / math.pi) / 2.0, omega * _smooth(x)
+    if turn < total:
+        return omega * (RAMP / 2.0 + turn - RAMP), omega
+    x = (turn - total) / RAMP
+    phase = omega * (total - RAMP / 2.0) + omega * RAMP * (
+        x - (x - math.sin(math.pi * x) / math.pi) / 2.0)
+    return phase, omega * (1.0 - _smooth(x))
 
 
 def references(t: float) -> tuple:
     """Return (lambda_d [N], v_d (3,) [m/s]) at ``t`` [s] from the start of the play."""
-    omega = 2.0 * math.pi / PERIOD
-    turn = t - SETTLE
-    if turn < 0.0 or turn > 2.0 * PERIOD:
-        velocity = np.zeros(3)
-    else:
-        phase = omega * turn
-        velocity = RADIUS * omega * np.array([-math.sin(phase), math.cos(phase), 0.0])
+    phase, rate = _phase(t - SETTLE)
+    velocity = RADIUS * rate * np.array([-math.sin(phase), math.cos(phase), 0.0])
     switch = SETTLE + PERIOD
-    if t < switch:
-        force = FORCES[0]
-    elif t < switch + RAMP:
-        force = FORCES[0] + (FORCES[1] - FORCES[0]) * 0.5 * (
-            1.0 - math.cos(math.pi * (t - switch) / RAMP))
-    else:
-        force = FORCES[1]
+    force = FORCES[0] + (FORCES[1] - FORCES[0]) * _smooth((t - switch) / RAMP)
     return force, velocity
 
 
@@ -84,9 +110,11 @@ def parameters(executable: str) -> dict:
               'constraint.type': 'plane', 'constraint.point': [0.0, 0.0, TABLE_Z],
               'constraint.normal': [0.0, 0.0, 1.0]}
     if executable == 'constrained_arm_simulator':
+        # Paused until the controller answers: under gravity a plant without efforts falls.
         return {**common, 'initial_positions': [float(x) for x in START],
-                'publish_rate_hz': PLANT_RATE_HZ, 'dt': 0.001}
-    return {**common, 'command_timeout': INPUT_TIMEOUT}
+                'publish_rate_hz': PLANT_RATE_HZ, 'dt': 0.001, 'start_paused': True,
+                'command_timeout': PLANT_COMMAND_TIMEOUT}
+    return {**common, 'command_timeout': INPUT_TIMEOUT, 'velocity_gain': VELOCITY_GAIN}
 
 
 def processes() -> List[tuple]:
@@ -98,7 +126,7 @@ def processes() -> List[tuple]:
 def recorded_topics() -> List[str]:
     """Topics of this part the bag must hold."""
     return [f'{NS_WIPE}/{name}' for name in ('joint_states', 'constraint_state', FORCE_TOPIC,
-                                             VELOCITY_TOPIC)]
+                                             VELOCITY_TOPIC, 'effort_commands')]
 
 
 class WipeNode(Node):
@@ -110,7 +138,13 @@ class WipeNode(Node):
         self.force_pub = self.create_publisher(Float64, f'{NS_WIPE}/{FORCE_TOPIC}', 10)
         self.velocity_pub = self.create_publisher(TwistStamped,
                                                   f'{NS_WIPE}/{VELOCITY_TOPIC}', 10)
+        self.pause_client = self.create_client(
+            SetBool, f'{NS_WIPE}/constrained_arm_simulator/pause')
         self.create_timer(1.0 / rate_hz, self._tick)
+
+    def resume_plant(self):
+        """Return the future of ``~/pause false`` to the simulator (it starts paused)."""
+        return self.pause_client.call_async(SetBool.Request(data=False))
 
     def ready(self) -> bool:
         """Tell whether the controller subscribes to both references."""
@@ -153,6 +187,7 @@ class Recorded:
     force: np.ndarray            # N
     t_velocity: np.ndarray       # tangent_velocity_desired receive times
     velocity: np.ndarray         # (m, 3) m/s
+    interruptions: np.ndarray    # (j, 2) [s]: spans of a stalled loop (see ``STALL``)
 
 
 def _labelled(msg, name: str) -> float:
@@ -163,9 +198,14 @@ def _labelled(msg, name: str) -> float:
 def samples_from_bag(messages, joint_names) -> Recorded:
     """Return the ``Recorded`` samples of ``read_bag``'s (topic, type, t_ns, msg) records."""
     t, q, qdot, tc, lam, h, tf, force, tv, velocity = ([] for _ in range(10))
+    efforts, spans = [], []
     for topic, _, t_ns, msg in messages:
         stamp = t_ns * 1e-9
-        if topic == f'{NS_WIPE}/joint_states':
+        if topic == f'{NS_WIPE}/effort_commands':
+            efforts.append(stamp)
+        elif topic == f'{NS_WIPE}/joint_states':
+            if len(msg.effort) and not any(msg.effort):
+                spans.append((stamp, stamp))  # the plant applied no effort: timed out
             index = {n: i for i, n in enumerate(msg.name)}
             if all(n in index for n in joint_names) and len(msg.velocity) == len(msg.name):
                 t.append(stamp)
@@ -181,10 +221,26 @@ def samples_from_bag(messages, joint_names) -> Recorded:
         elif topic == f'{NS_WIPE}/{VELOCITY_TOPIC}':
             tv.append(stamp)
             velocity.append((msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z))
+    spans += [(a, b) for a, b in zip(efforts, efforts[1:]) if b - a > STALL]
+    merged = []  # one interruption per stretch: spans less than RECOVERY apart are one
+    for a, b in sorted(spans):
+        if merged and a <= merged[-1][1] + RECOVERY:
+            merged[-1][1] = max(merged[-1][1], b)
+        else:
+            merged.append([a, b])
     n = len(joint_names)
     return Recorded(np.array(t), np.array(q).reshape(-1, n), np.array(qdot).reshape(-1, n),
                     np.array(tc), np.array(lam), np.array(h), np.array(tf), np.array(force),
-                    np.array(tv), np.array(velocity).reshape(-1, 3))
+                    np.array(tv), np.array(velocity).reshape(-1, 3),
+                    np.array(merged, dtype=float).reshape(-1, 2))
+
+
+def _interrupted(rec: Recorded, times: np.ndarray) -> np.ndarray:
+    """Tell, per time, whether it falls in an interruption or ``RECOVERY`` after one."""
+    out = np.zeros(len(times), dtype=bool)
+    for a, b in rec.interruptions:
+        out |= (times >= a) & (times <= b + RECOVERY)
+    return out
 
 
 def _latest(times: np.ndarray, at: np.ndarray) -> np.ndarray:
@@ -195,15 +251,17 @@ def _latest(times: np.ndarray, at: np.ndarray) -> np.ndarray:
 def analyse(rec: Recorded) -> dict:
     """Return the part's figures: the force per plateau, the tangent velocity, the path, |h|."""
     out = {'samples': int(len(rec.t)), 'constraint_samples': int(len(rec.t_constraint)),
-           'max_abs_h': float(np.nanmax(np.abs(rec.h))) if len(rec.h) else math.nan}
+           'max_abs_h': float(np.nanmax(np.abs(rec.h))) if len(rec.h) else math.nan,
+           'interruptions': int(len(rec.interruptions))}
     if not len(rec.t_force) or not len(rec.t_constraint):
         return out
     # A lambda sample is graded where lambda_d has held one value for GRADE_SETTLE (by the
     # recorded references) and the references still came (not after the play's end).
     k = _latest(rec.t_force, rec.t_constraint)
+    skip = _interrupted(rec, rec.t_constraint)
     plateaus = {}
     for i, j in enumerate(k):
-        if j < 0 or rec.t_constraint[i] > rec.t_force[-1]:
+        if j < 0 or rec.t_constraint[i] > rec.t_force[-1] or skip[i]:
             continue
         value = rec.force[j]
         first = j
@@ -219,10 +277,11 @@ def analyse(rec: Recorded) -> dict:
     arm = chain().arm
     positions, speeds_error = [], []
     kv = _latest(rec.t_velocity, rec.t)
+    skip = _interrupted(rec, rec.t)
     for i in range(len(rec.t)):
         kin = arm.kinematics(rec.q[i], (TIP,))
         positions.append(kin.positions[TIP])
-        if kv[i] >= 0 and rec.t[i] <= rec.t_velocity[-1]:
+        if kv[i] >= 0 and rec.t[i] <= rec.t_velocity[-1] and not skip[i]:
             v = kin.jacobians[TIP][:3] @ rec.qdot[i]
             speeds_error.append(np.linalg.norm(v[:2] - rec.velocity[kv[i]][:2]))
     positions = np.array(positions)
@@ -246,7 +305,9 @@ def analyse(rec: Recorded) -> dict:
 def table(results: dict) -> str:
     """Markdown table of the part."""
     lines = [f'Wiping (Panda on the table z = {TABLE_Z} m, a circle of {RADIUS} m in '
-             f'{PERIOD:g} s per turn, pressing {FORCES[0]:g} N then {FORCES[1]:g} N)', '',
+             f'{PERIOD:g} s per turn, pressing {FORCES[0]:g} N then {FORCES[1]:g} N); '
+             f'{results.get("interruptions", 0)} interruptions of the loop (an effort gap '
+             f'over {STALL:g} s, or none applied): not graded, nor {RECOVERY:g} s after.', '',
              '| lambda_d [N] | graded | max abs(lambda - lambda_d) [N] | rms [N] | '
              'max relative |', '|---|---|---|---|---|']
     for value, f in results.get('force', {}).items():

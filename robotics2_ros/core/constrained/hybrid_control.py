@@ -223,6 +223,10 @@ def predicted_state(model: SerialArmModel, q, qdot, effort, horizon: float):
     return ConstrainedIntegrator(model, 1.0).project(q_next, qdot_next)
 
 
+#: Rows of the law's stack: m constraint rows, 3 - m tangent rows and 3 orientation rows.
+STACK_ROWS = 6
+
+
 class HybridForceLaw:
     """The hybrid force/motion law on a model (which may differ from the plant).
 
@@ -241,6 +245,12 @@ class HybridForceLaw:
             raise TypeError(f'model must be a SerialArmModel, got {type(model).__name__}')
         settings = settings or ForceControlSettings()
         n = model.num_joints
+        if n < STACK_ROWS:
+            # The constraint's rows, the tangent's and the orientation's make six: an arm with
+            # fewer joints cannot serve them all at any state (every answer would be singular).
+            raise ValueError(f'the hybrid law stacks {STACK_ROWS} rows (the constraint, the '
+                             'tangent motion, the orientation held) and needs as many joints: '
+                             f'this chain has {n}')
         if settings.effort_limits and len(settings.effort_limits) != n:
             raise ValueError(f'effort_limits has {len(settings.effort_limits)} entries for '
                              f'{n} joints')

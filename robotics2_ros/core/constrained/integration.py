@@ -3,8 +3,9 @@
 ``ConstrainedIntegrator`` integrates ``(q, qdot)`` under a constant effort over each step by
 RK4 on ``dynamics.constrained_acceleration`` (the exact row ``A qdd = -Adot qdot``, or with
 Baumgarte's terms), then, with ``stabilization = 'projection'`` (default), puts the state back
-on the constraint: Newton steps ``q <- q - A_B^# h`` until ``|h|`` stops falling (quadratic
-convergence: two or three steps from a step's drift), then ``qdot <- (I - A_B^# A) qdot``.
+on the constraint: Newton steps ``q <- q - A_B^# h`` until ``|h|`` stops falling or reaches
+rounding (quadratic convergence: one step from a step's drift), then
+``qdot <- (I - A_B^# A) qdot``.
 Both corrections are the least ones in the kinetic-energy metric, the same choice as the RP
 arm's integrator (``robotics2_ros.core.rp_integration``) on its closed forms.
 """
@@ -17,7 +18,7 @@ from robotics2_ros.core.constrained.dynamics import (
     constrained_acceleration, position_correction, projected_velocity)
 
 STABILIZATION_MODES = ('projection', 'baumgarte', 'none')
-#: Newton steps of a projection at most (two or three suffice after a step's drift).
+#: Newton steps of a projection at most (one suffices after a step's drift).
 MAX_PROJECTION_STEPS = 20
 #: A projection that leaves ``max |h|`` above this [m] failed: the state is not projectable.
 PROJECTION_TOLERANCE = 1e-10

@@ -155,7 +155,17 @@ class SerialArmModel:
                      and not np.any(self.model.inertias[i].inertia))
 
     def check_inertia(self, q: np.ndarray) -> None:
-        """Raise ValueError unless ``B(q)`` is positive definite (the links carry inertia)."""
+        """Raise ValueError if a moving body has no inertia, or ``B(q)`` is not positive definite.
+
+        A body without mass nor inertia (its links without ``<inertial>``) is refused even where
+        the links further out keep ``B`` invertible: its joint's acceleration would rest on
+        them alone, and a description that forgot an ``<inertial>`` is more likely than one
+        that means it (Panda, UR5, Kinova Jaco2, SO-100 and the RP arm have none).
+        """
+        culprits = self.massless_joints()
+        if culprits:
+            raise ValueError(f'the links moved by {", ".join(culprits)} have no inertia (no '
+                             '<inertial>, or mass and inertia 0)')
         inertia = self.inertia(q)
         try:
             np.linalg.cholesky(inertia)
@@ -163,10 +173,7 @@ class SerialArmModel:
         except np.linalg.LinAlgError:
             singular = True
         if singular:
-            culprits = self.massless_joints()
-            cause = (f'the links moved by {", ".join(culprits)} have no inertia (no <inertial>, '
-                     'or mass and inertia 0)' if culprits else 'the links lack inertia')
-            raise ValueError(f'the mass matrix B(q) is singular: {cause}')
+            raise ValueError('the mass matrix B(q) is singular: the links lack inertia')
 
     def link_position(self, q: np.ndarray) -> np.ndarray:
         """Return the constrained link's origin [m] in base_link axes."""
