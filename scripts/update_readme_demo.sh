@@ -13,7 +13,7 @@ python scripts/ros2run robotics2_ros demo --output "$out"
 mkdir -p docs/images
 cp "$out/plots/joint_velocity_commands.png" "$out/plots/singularity_margins.png" \
    "$out/plots/rp_arm.png" "$out/plots/rp_hybrid.png" "$out/plots/joint_limits.png" \
-   "$out/plots/urdf_arms.png" docs/images/
+   "$out/plots/urdf_arms.png" "$out/plots/wipe.png" docs/images/
 python - "$out/summary.md" <<'PY'
 import re
 import sys

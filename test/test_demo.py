@@ -32,7 +32,7 @@ SUITE_TOPICS = (
 #: command computed at the wrong state or with a sign error misses by 1e-4 and more.
 TIGHT = 1e-9
 PLOTS = ('task_errors', 'joint_velocity_commands', 'singularity_margins', 'arm_poses',
-         'rp_arm', 'rp_hybrid', 'joint_limits', 'urdf_arms')
+         'rp_arm', 'rp_hybrid', 'joint_limits', 'urdf_arms', 'wipe')
 PANDA_JOINTS = [f'panda_joint{i}' for i in range(1, 8)]
 UR5_JOINTS = ['shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint',
               'wrist_2_joint', 'wrist_3_joint']
@@ -492,6 +492,41 @@ def test_demo_urdf_panda_pose_tracked_with_the_posture_in_its_null_space(demo_ru
     assert results['pose_alone_joint1_end'] < 0.45, results
     assert results['max_position_error'] < 0.01 and results['max_orientation_error'] < 0.03
     assert 'Pose with a posture below it (Panda' in (out / 'summary.md').read_text()
+
+
+def test_demo_wipe_presses_as_asked_on_the_table_and_traces_the_circle(demo_run):
+    # Oracles: the plant's own lambda and h, the references the demo published, and the hand
+    # from joint_states by a numpy forward kinematics of the URDF (no Pinocchio).
+    out, _ = demo_run
+    messages = read_all(out / 'bag')
+    forces = messages['/wipe/contact_force_desired']
+    lam = [(t, dict(zip(m.layout.dim[0].label.split(','), m.data)))
+           for t, m in messages['/wipe/constraint_state']]
+    assert max(abs(v['h.normal']) for _, v in lam) <= 1e-12
+    # Per plateau of lambda_d held 0.5 s: the median of lambda, robust to the stretches a
+    # loaded machine interrupts (which the summary leaves out, and counts).
+    for value in (10.0, 20.0):
+        times = [t for t, m in forces if m.data == value]
+        held = [v['lambda.normal'] for t, v in lam if times and times[0] + 0.5 <= t <= times[-1]]
+        assert len(held) > 200, value
+        assert np.median(held) == pytest.approx(value, rel=0.01)
+    results = json.loads((out / 'wipe.json').read_text())
+    for value in ('10', '20'):
+        assert results['force'][value]['graded'] > 100, results
+        assert results['force'][value]['max_relative_error'] <= 0.05, results
+    fk = UrdfForwardKinematics(PANDA.read_text())
+    hand = []
+    for _, m in messages['/wipe/joint_states'][::25]:
+        index = {n: i for i, n in enumerate(m.name)}
+        pose = fk.relative('panda_link0', 'panda_hand_tcp',
+                           {j: m.position[index[j]] for j in PANDA_JOINTS})
+        hand.append(pose[:3, 3])
+    hand = np.array(hand)
+    assert np.abs(hand[:, 2] - 0.40).max() < 1e-9  # on the table
+    # Two turns of a 0.08 m circle: the hand spans about its diameter both ways.
+    span = hand[:, :2].max(axis=0) - hand[:, :2].min(axis=0)
+    assert np.all((span > 0.12) & (span < 0.24)), span
+    assert 'Wiping (Panda on the table' in (out / 'summary.md').read_text()
 
 
 def test_demo_plots_exist_and_are_not_trivial(demo_run):
