@@ -75,30 +75,3 @@ def exit_code_and_log(name: str, ros_args, log_path, timeout: float = 15.0):
     return proc.returncode, Path(log_path).read_text(errors='replace')
 
 
-
-#: The URDF-only nodes (constrained_arm_simulator, hybrid_force_controller) start on a
-#: robot_description and nothing else: the RP arm's URDF (two joints, fast to load), its tip
-#: held on its line x = 1 m, which is the plane through (1, 0, 0) of normal (1, 0, 0).
-RP_ARM_URDF = REPO / 'urdf/rp_arm.urdf'
-RP_ARM_PARAMETERS = {'tip_link': 'rp_end_effector', 'constraint.type': 'plane',
-                     'constraint.point': [1.0, 0.0, 0.0], 'constraint.normal': [1.0, 0.0, 0.0]}
-
-
-def rp_arm_section(node: str = '**', **values) -> str:
-    """Return a params-file section ``/<node>:`` with the RP arm's URDF (a block scalar).
-
-    ``values`` (dotted names) go over RP_ARM_PARAMETERS.
-    """
-    import yaml
-    params = {**RP_ARM_PARAMETERS, **values}
-    body = '\n'.join('    ' + line
-                     for line in yaml.safe_dump(params, default_flow_style=None).splitlines())
-    xml = '\n'.join('      ' + line for line in RP_ARM_URDF.read_text().splitlines())
-    return f'/{node}:\n  ros__parameters:\n    robot_description: |\n{xml}\n{body}\n'
-
-
-def rp_arm_params_file(path, node: str = '**', **values) -> Path:
-    """Write ``rp_arm_section(node, **values)`` at ``path``; return ``path``."""
-    path = Path(path)
-    path.write_text(rp_arm_section(node, **values))
-    return path

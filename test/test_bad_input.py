@@ -10,7 +10,8 @@ import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, UInt8MultiArray
 
-from executables import executable_path, rp_arm_params_file, start, stop, wait_until
+from executables import executable_path, start, stop, wait_until
+from urdf_params import PANDA_START, panda_params_file
 
 pytestmark = pytest.mark.integration
 NAMES = ['joint1', 'joint2', 'joint3']
@@ -312,7 +313,8 @@ def test_invalid_parameters_at_startup_exit_2_naming_the_parameter(tmp_path, nam
 
 def test_every_node_shuts_down_cleanly_on_sigterm_and_sigint(tmp_path):
     import signal
-    urdf = ('--params-file', str(rp_arm_params_file(tmp_path / 'rp_arm.yaml')))
+    urdf = ('--params-file', str(panda_params_file(tmp_path / 'panda.yaml',
+                                                   initial_positions=PANDA_START)))
     # (label, executable, arguments, ROS arguments, log text to wait for: '' any).  The URDF
     # nodes twice: running on a model, and still waiting for one on the topic.
     for label, name, args, ros_args, until in (

@@ -1,7 +1,7 @@
 """Faults: kill -9 any node of a running loop, then start it again.
 
 The 3R suite (with the RP simulator beside it), and the URDF arm's loop: constrained_arm_simulator
-and hybrid_force_controller on the RP arm's URDF held on its line.
+and hybrid_force_controller on the Panda, its hand held on a table.
 """
 
 import math
@@ -15,7 +15,7 @@ import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, UInt8MultiArray
 
-from executables import rp_arm_params_file
+from urdf_params import PANDA_START, panda_params_file
 
 pytestmark = pytest.mark.integration
 NODES = ('arm_simulator', 'task_priority_controller', 'kinematics_node', 'rp_simulator')
@@ -130,7 +130,7 @@ def applied_efforts(states):
 
 @pytest.mark.parametrize('victim', URDF_LOOP)
 def test_kill_9_one_node_of_the_urdf_loop_then_restart_it(probe, suite, tmp_path, victim):
-    params = rp_arm_params_file(tmp_path / 'rp_arm.yaml')
+    params = panda_params_file(tmp_path / 'panda.yaml', initial_positions=PANDA_START)
     for name in URDF_LOOP:
         suite.start(name, params_file=params)
     probe.subscribe('joint_states', JointState, depth=1000)

@@ -8,7 +8,8 @@ suite starts every node; ``allow_unknown_parameters: true`` turns the refusal in
 
 import pytest
 
-from executables import exit_code_and_log, rp_arm_section, wait_until
+from executables import exit_code_and_log, wait_until
+from urdf_params import PANDA_START, panda_section
 
 pytestmark = pytest.mark.integration
 
@@ -18,7 +19,7 @@ READY = {'kinematics_node': 'kinematics ready', 'task_priority_controller': 'con
          'constrained_arm_simulator': 'constrained arm simulator ready',
          'hybrid_force_controller': 'hybrid force controller ready',
          'command_watchdog': 'command watchdog ready'}
-#: The nodes that need an arm's URDF to get ready (given the RP arm's, rp_arm_section).
+#: The nodes that need an arm's URDF to get ready (given the Panda's, panda_section).
 URDF_NODES = ('constrained_arm_simulator', 'hybrid_force_controller')
 NODE_NAMES = {'kinematics_node': 'kinematics'}
 
@@ -129,9 +130,9 @@ def test_a_wildcard_section_for_the_whole_suite_starts_every_node(suite, tmp_pat
     shared = SHARED
     if executable in URDF_NODES:
         # Its arm in its own section; there the simulator's initial_positions too: the planar
-        # stack's five are not the RP arm's two (rightly refused).
-        start = {'initial_positions': [0.3, 1.2]} if 'simulator' in executable else {}
-        shared += rp_arm_section(f'**/{executable}', **start)
+        # stack's five are not the Panda's seven (rightly refused).
+        start = {'initial_positions': PANDA_START} if 'simulator' in executable else {}
+        shared += panda_section(f'**/{executable}', **start)
     text = started(suite, executable, params_file=write(tmp_path, shared))
     assert 'unknown' not in text and 'WARN' not in text, text
 
