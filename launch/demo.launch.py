@@ -2,13 +2,16 @@
 
     ros2 launch robotics2_ros demo.launch.py [scenario:=algorithmic_singularity] [record:=true]
 
-The same node processes, with the same parameters, as the `demo` executable (the bare-machine
-equivalent: launch_ros is not installable from PyPI): both take them from
-``robotics2_ros.tools.suite``, so the 3R arm starts at the scenario's initial positions and
-the controller runs with the demo's overrides.  Unlike the demo, the scenario plays once, with
-the controller's configured method (no method comparison).  With ``record:=true`` the bag goes
-to a new folder per launch, ``$ROS_HOME/robotics2_ros/launch/<date-time>/bag`` (ROS_HOME
-defaults to ~/.ros), beside a ``run.json`` for ``plot``.  Ctrl-C stops everything.
+The same node processes, with the same parameters, as the first stage of the `demo`
+executable (the bare-machine equivalent: launch_ros is not installable from PyPI): both take
+them from ``robotics2_ros.tools.suite``, so the 3R arm starts at the scenario's initial positions
+and the controller runs with the demo's overrides.  Unlike the demo, the scenario plays once,
+with the controller's configured method (no method comparison), and the demo's later parts
+(joint limits, the URDF arms, the wipe) are not launched: each runs its own pairs of nodes for
+a few seconds, which ``robotics2_ros/tools/{limits,urdf,wipe}_demo.py`` describe.  With
+``record:=true`` the bag goes to a new folder per launch,
+``$ROS_HOME/robotics2_ros/launch/<date-time>/bag`` (ROS_HOME defaults to ~/.ros), beside a
+``run.json`` for ``plot``.  Ctrl-C stops everything.
 Every node runs on the single-host DDS transport (``share/robotics2_ros/dds/localhost_only.xml``)
 unless ``FASTRTPS_DEFAULT_PROFILES_FILE`` is set or ``ROBOTICS2_DDS=multi_host``
 (docs/security.md).
