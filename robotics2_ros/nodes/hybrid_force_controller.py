@@ -55,6 +55,7 @@ from robotics2_ros.ros.constraint_parameters import (
 from robotics2_ros.ros.control_timing import ControlStep, StallClock
 from robotics2_ros.ros.conversions import (
     diagnostic_status, float64_array, InputError, JointStateReader, read_finite, stamp_ns)
+from robotics2_ros.ros.force_feedback import stamp_seconds, TickPairing
 from robotics2_ros.ros.input_freshness import InputFreshness, STALE_INPUT_POLICIES
 from robotics2_ros.ros.link_frames import LinkFrames
 from robotics2_ros.ros.parameters import ConfigurationError, declare_parameters, ParameterSpec
@@ -155,13 +156,6 @@ def _describe(stale) -> str:
     return ', '.join(f'{n} ({a:.3g} s old)' for n, a in stale)
 
 
-def _stamp_s(stamp) -> Optional[float]:
-    """Return a header stamp as ``sec + 1e-9 nanosec`` [s] (the simulator's form), None if 0."""
-    if stamp.sec == 0 and stamp.nanosec == 0:
-        return None
-    return stamp.sec + 1e-9 * stamp.nanosec
-
-
 def _constraint_problem(values) -> Optional[str]:
     """Return why the plane or line of ``values`` is refused, or None.
 
@@ -187,6 +181,8 @@ class HybridForceController(Node):
         self.freshness = InputFreshness(INPUTS, p['command_timeout'], p['stale_input'])
         self.step = ControlStep(longest=p['command_timeout'])
         self.law = self.chain = self.reader = self.frames = None
+        self.pairing = TickPairing(lambda *pair: self.law.force_error(*pair),
+                                   MAX_INTEGRATION_STEP)
         self._reset_state()
         self.last_joint_states = -math.inf
         self.watchdog_active = False
@@ -215,11 +211,7 @@ class HybridForceController(Node):
         """Forget what belonged to the previous model (rows, references held, pairing)."""
         self.integral = None
         self.rotation_hold = None
-        self.last_integration = None
-        self.last_plant = None  # (stamp [s], (q, qdot, applied effort) or None)
-        self.last_lambda = None  # (stamp [s], lambda (m,)) of constraint_state, unpaired
-        self.last_paired = None
-        self.pending_error = None
+        self.pairing.reset()
 
     def _use_model(self, chain):
         """Take a chain (``DescriptionSource``); ValueError refuses it, naming the cause."""
@@ -337,20 +329,7 @@ class HybridForceController(Node):
             self.log.warn(f'constraint_state dropped: {err}', key='constraint_state')
             return
         self._receive(MEASURED, lam)
-        self.last_lambda = (stamp if math.isfinite(stamp) else None, lam)
-        self._pair()
-
-    def _pair(self):
-        """Turn a joint_states and a constraint_state of the same tick into a force error."""
-        if self.last_plant is None or self.last_lambda is None:
-            return
-        (stamp_q, plant), (stamp_l, lam) = self.last_plant, self.last_lambda
-        if stamp_q is None or stamp_l is None or plant is None:
-            return
-        if stamp_q == stamp_l and stamp_q != self.last_paired:
-            self.pending_error = self.law.force_error(*plant, lam)
-            self.last_lambda = None
-            self.last_paired = stamp_q
+        self.pairing.add_measurement(stamp if math.isfinite(stamp) else None, lam)
 
     # Control ------------------------------------------------------------------------------
 
@@ -397,9 +376,8 @@ class HybridForceController(Node):
                 [list(msg.name).index(j) for j in self.chain.joint_names]]
             if not np.all(np.isfinite(effort)):
                 effort = None
-        self.last_plant = (_stamp_s(msg.header.stamp),
-                           None if effort is None else (q, qdot, effort))
-        self._pair()
+        self.pairing.add_state(stamp_seconds(msg.header.stamp),
+                               None if effort is None else (q, qdot, effort))
         state_ns = stamp_ns(msg.header)
         step = self.step.update(mono if state_ns is None else state_ns * 1e-9)
         horizon = step if step is not None and self.params['predict_state'] else 0.0
@@ -417,14 +395,7 @@ class HybridForceController(Node):
                 return
             if law.posture is None and self.params['hold_start_posture']:
                 self.law = law = HybridForceLaw(law.model, law.settings, q)
-        dt, error = 0.0, self.pending_error
-        self.pending_error = None
-        if halting or lam_m is None:
-            error = None
-        if error is not None:
-            if self.last_integration is not None:
-                dt = min(mono - self.last_integration, MAX_INTEGRATION_STEP)
-            self.last_integration = mono
+        dt, error = self.pairing.take(mono, use=not halting and lam_m is not None)
         size = law.size
         v_d = np.zeros(3) if v_d is None else v_d
         lam_d = np.zeros(size) if lam_d is None else lam_d
@@ -462,7 +433,7 @@ class HybridForceController(Node):
             rows if lam_m is None else lam_m, row(command.force_integral), velocity, tangent,
             [float(np.linalg.norm(velocity - tangent)), error_r], command.effort,
             [STATUS_CODES[status],
-             nan if self.last_plant[0] is None else self.last_plant[0]]))
+             nan if self.pairing.state_stamp is None else self.pairing.state_stamp]))
         self.pub_state.publish(float64_array(values.tolist(), self.labels))
 
     def _on_watchdog(self):

@@ -49,7 +49,6 @@ other controllers.
 import math
 import re
 import time
-from typing import Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.duration import Duration
@@ -62,6 +61,7 @@ from robotics2_ros.core.rp_hybrid_control import (
 from robotics2_ros.ros.control_timing import ControlStep, StallClock
 from robotics2_ros.ros.conversions import (
     diagnostic_status, float64_array, InputError, JointStateReader, read_finite, stamp_ns)
+from robotics2_ros.ros.force_feedback import stamp_seconds, TickPairing
 from robotics2_ros.ros.input_freshness import InputFreshness, STALE_INPUT_POLICIES
 from robotics2_ros.ros.parameters import ConfigurationError, declare_parameters, ParameterSpec
 from robotics2_ros.ros.rp_parameters import build_model, RP_JOINT_NAMES, rp_model_specs
@@ -150,13 +150,6 @@ def _describe(stale) -> str:
     return ', '.join(f'{n} ({a:.3g} s old)' for n, a in stale)
 
 
-def _stamp_s(stamp) -> Optional[float]:
-    """Return a header stamp as ``sec + 1e-9 nanosec`` [s] (rp_simulator's form), None if 0."""
-    if stamp.sec == 0 and stamp.nanosec == 0:
-        return None
-    return stamp.sec + 1e-9 * stamp.nanosec
-
-
 class RPHybridController(Node):
     """Hybrid force/motion controller of the constrained RP arm."""
 
@@ -175,11 +168,8 @@ class RPHybridController(Node):
         self.integral = 0.0
         self.last_joint_states = -math.inf  # monotonic receipt time [s] of the last one
         self.watchdog_active = False
-        self.last_integration = None  # monotonic time of the last integral update
-        self.last_plant = None  # (stamp [s], (q, qdot, applied effort)) of joint_states
-        self.last_lambda = None  # (stamp [s], lambda [N]) of constraint_state, unpaired
-        self.last_paired = None  # stamp [s] of the last pair: a stamp pairs once
-        self.pending_error = None  # model force error [N] of a measurement not yet integrated
+        self.pairing = TickPairing(lambda *pair: self.law.force_error(*pair),
+                                   MAX_INTEGRATION_STEP)
         self.last_command = None
         self.last_status = None
         self.stale = ()  # (name, age [s]) of the inputs stale at the last command
@@ -236,21 +226,6 @@ class RPHybridController(Node):
             return
         self._receive(index, float(value))
 
-    def _pair(self):
-        """Turn a joint_states and a constraint_state of the same tick into a force error."""
-        if self.last_plant is None or self.last_lambda is None:
-            return
-        (stamp_q, plant), (stamp_l, lam) = self.last_plant, self.last_lambda
-        if stamp_q is None or stamp_l is None or plant is None:
-            return
-        # Equal stamps: the same tick (rp_simulator writes the joint_states stamp into
-        # constraint_state).  A stamp repeated (a paused simulator on its own clock, whose
-        # state is held while the effort may change) pairs once.
-        if stamp_q == stamp_l and stamp_q != self.last_paired:
-            self.pending_error = self.law.force_error(*plant, lam)
-            self.last_lambda = None
-            self.last_paired = stamp_q
-
     def _on_constraint_state(self, msg):
         labels = msg.layout.dim[0].label.split(',') if msg.layout.dim else []
         index = labels.index('lambda') if 'lambda' in labels else LAMBDA_INDEX
@@ -271,8 +246,7 @@ class RPHybridController(Node):
         self._receive(MEASURED, float(lam))
         # lambda is the plant's at the state and under the effort of the joint_states of the
         # same tick, which may arrive before or after it (or be lost: then it is not used).
-        self.last_lambda = (stamp, float(lam))
-        self._pair()
+        self.pairing.add_measurement(stamp, float(lam))
 
     # Control ------------------------------------------------------------------------------
 
@@ -317,9 +291,8 @@ class RPHybridController(Node):
         effort = list(msg.effort)
         if not (len(effort) == 2 and all(math.isfinite(v) for v in effort)):
             effort = None
-        self.last_plant = (_stamp_s(msg.header.stamp), (q, qdot, effort)
-                           if effort is not None else None)
-        self._pair()
+        self.pairing.add_state(stamp_seconds(msg.header.stamp),
+                               (q, qdot, effort) if effort is not None else None)
         state_ns = stamp_ns(msg.header)
         step = self.step.update(mono if state_ns is None else state_ns * 1e-9)
         horizon = step if step is not None and self.params['predict_state'] else 0.0
@@ -332,14 +305,7 @@ class RPHybridController(Node):
         # Each measurement is integrated once: joint_states can arrive in bursts with no new
         # constraint_state between them.  A halted command, or one without a fresh measured
         # lambda, holds the integral (the measurement is dropped).
-        dt, error = 0.0, self.pending_error
-        self.pending_error = None
-        if halting or lam_m is None:
-            error = None
-        if error is not None:
-            if self.last_integration is not None:
-                dt = min(mono - self.last_integration, MAX_INTEGRATION_STEP)
-            self.last_integration = mono
+        dt, error = self.pairing.take(mono, use=not halting and lam_m is not None)
         v_d = 0.0 if v_d is None else v_d
         lam_d = 0.0 if lam_d is None else lam_d
         if y_r is not None:
@@ -374,7 +340,8 @@ class RPHybridController(Node):
             nan if y_r is None else y_r - y, v_d - ydot, lam_d,
             command.lambda_command, nan if lam_m is None else lam_m, command.force_integral,
             command.effort[0], command.effort[1], STATUS_CODES[status],
-            nan if self.last_plant[0] is None else self.last_plant[0]), STATE_LABELS))
+            nan if self.pairing.state_stamp is None else self.pairing.state_stamp),
+            STATE_LABELS))
 
     def _on_watchdog(self):
         now = time.monotonic()
