@@ -31,7 +31,9 @@ TABLE_Z = 0.40
 LAMBDA_D = 10.0           # N: the table pushes the hand up; pressing down
 V_D = (0.05, 0.0, 0.0)    # m/s, base axes, tangent to the table
 SETTLE = 1.0              # s
-RUN = 3.0                 # s
+RUN = 3.0                 # s at least; on until GRADED samples (a loaded machine interrupts)
+LONGEST = 20.0            # s at most
+GRADED = 1000
 STALL, RECOVERY = 0.05, 0.5
 JOINTS = [f'panda_joint{i}' for i in range(1, 8)]
 
@@ -48,6 +50,25 @@ def shared_params_file(tmp_path):
 
 def labelled(msg):
     return dict(zip(msg.layout.dim[0].label.split(','), msg.data))
+
+
+def graded_samples(stamps, start, end):
+    """Return (constraint_state values, joint_states, interruptions) graded in [start, end].
+
+    Interruptions: an effort gap over STALL, or a tick that applied no effort; none is graded
+    from one to RECOVERY after it, nor in the first SETTLE.
+    """
+    efforts = [t for t, _ in list(stamps.get('effort_commands', [])) if t >= start]
+    states = [(t, m) for t, m in list(stamps.get('joint_states', [])) if t >= start]
+    spans = [(a, b) for a, b in zip(efforts, efforts[1:]) if b - a > STALL]
+    spans += [(t, t) for t, m in states if not any(m.effort)]
+
+    def graded(t):
+        return (start + SETTLE <= t <= end - 0.05
+                and not any(a <= t <= b + RECOVERY for a, b in spans))
+
+    return ([labelled(m) for t, m in list(stamps.get('constraint_state', [])) if graded(t)],
+            [m for t, m in states if graded(t)], spans)
 
 
 def test_at_1_khz_the_force_is_lambda_d_within_2_percent_and_the_slide_within_1_cm_s(
@@ -93,23 +114,16 @@ def test_at_1_khz_the_force_is_lambda_d_within_2_percent_and_the_slide_within_1_
         assert response.success, response.message
         start = time.monotonic()
         time.sleep(SETTLE + RUN)
+        while (time.monotonic() - start < LONGEST
+               and len(graded_samples(stamps, start, time.monotonic())[0]) < GRADED):
+            time.sleep(0.5)
+        end = time.monotonic()  # the references still fresh (command_timeout 0.25 s)
     finally:
         running.clear()
         player.join(2.0)
-    end = time.monotonic()
-
-    efforts = [t for t, _ in stamps['effort_commands'] if t >= start]
-    spans = [(a, b) for a, b in zip(efforts, efforts[1:]) if b - a > STALL]
-    spans += [(t, t) for t, m in stamps['joint_states'] if t >= start and not any(m.effort)]
-
-    def graded(t):
-        return (start + SETTLE <= t <= end - 0.05
-                and not any(a <= t <= b + RECOVERY for a, b in spans))
-
-    constraint = [labelled(m) for t, m in stamps['constraint_state'] if graded(t)]
-    states = [m for t, m in stamps['joint_states'] if graded(t)]
-    # At 1 kHz for 3 s: thousands; a loaded machine interrupts some stretches.
-    assert len(constraint) > 300 and len(states) > 300, (len(constraint), len(spans))
+    constraint, states, spans = graded_samples(stamps, start, end)
+    # At 1 kHz: thousands in 3 s; a loaded machine interrupts stretches, and the run goes on.
+    assert len(constraint) >= GRADED and len(states) >= GRADED, (len(constraint), len(spans))
     lam = np.array([c['lambda.normal'] for c in constraint])
     h = np.array([c['h.normal'] for c in constraint])
     assert np.abs(h).max() <= 1e-12

@@ -174,7 +174,10 @@ def test_sns_under_the_urdf_limits_keeps_the_pose_exact_or_scaled_never_the_box_
         return  # the box holds no multiple of the twist: the least-squares fallback (test_sns)
     scale = solution.task_scale[0]
     assert_allclose(jac @ solution.qdot, scale * vel, atol=1e-9 * max(1.0, speed))
-    assert scale <= optimum + 1e-9
+    # The LP's optimum is HiGHS's, exact to its tolerances (1e-7 primal and dual feasibility by
+    # default): SNS's answer, in the box to 1e-12 and on J qdot = s v to 1e-9, is a feasible
+    # point of that LP and once came out 2e-9 above its reported optimum (CI).
+    assert scale <= optimum + 1e-7
     if np.any(lower > 0) or np.any(upper < 0):
         return  # a joint past a limit: zero is not in the box, no uniform scaling to compare
     # Never worse than scaling the minimum-norm answer uniformly into the box.

@@ -40,19 +40,18 @@ PERIOD = 4.0                     # s, one turn
 SETTLE = 1.0                     # s, pressing still before the first turn
 RAMP = 0.5                       # s, the half-cosine from one force to the next
 RATE_HZ = 50.0                   # Hz, the references' publishing rate
-PLANT_RATE_HZ = 500.0            # Hz, the plant's ticks (1 ms steps) and the controller's loop
+#: Hz, the plant's ticks (1 ms steps) and the controller's loop: 500 Hz took most of a core
+#: for the pair, and a loaded CI machine starved it into saturation (measured).
+PLANT_RATE_HZ = 250.0
 INPUT_TIMEOUT = 0.5              # s, the controller's input timeout (a hiccup of the player)
-#: 1/s, the controller's kd on the tangent velocity: the circle's v_d turns at 2 pi / PERIOD,
-#: and without a feed-forward of its derivative the velocity lags by about |v| omega / kd
-#: (0.01 m/s at the default 20 1/s, 5 mm/s here; 60 1/s at 250 Hz oscillated, measured).
-VELOCITY_GAIN = 40.0
 #: s, a force sample is graded once lambda_d has held this long (the law's transient).
 GRADE_SETTLE = 0.5
 #: s, the plant holds an effort this long: a stall of the controller (a loaded machine) then
 #: leaves the arm on its last effort rather than on none, which under gravity drops it.
 PLANT_COMMAND_TIMEOUT = 0.25
-#: s, a gap this long between two efforts is an interruption of the loop (25 periods): no
-#: sample is graded from it to ``RECOVERY`` after it, nor near a tick that applied none.
+#: s, a gap this long between two efforts is an interruption of the loop: no sample is graded
+#: from it to ``RECOVERY`` after it, nor near a tick that applied none, nor near an answer
+#: whose status was not ok (saturated at the URDF's effort limits, halted on a stale input).
 STALL = 0.05
 RECOVERY = 0.5
 FORCE_TOPIC = 'contact_force_desired'
@@ -114,7 +113,9 @@ def parameters(executable: str) -> dict:
         return {**common, 'initial_positions': [float(x) for x in START],
                 'publish_rate_hz': PLANT_RATE_HZ, 'dt': 0.001, 'start_paused': True,
                 'command_timeout': PLANT_COMMAND_TIMEOUT}
-    return {**common, 'command_timeout': INPUT_TIMEOUT, 'velocity_gain': VELOCITY_GAIN}
+    # The default kd (20 1/s): v_d turns at 2 pi / PERIOD and, without a feed-forward of its
+    # derivative, the velocity lags by |v| omega / kd, 0.01 m/s; 60 1/s at 250 Hz oscillated.
+    return {**common, 'command_timeout': INPUT_TIMEOUT}
 
 
 def processes() -> List[tuple]:
@@ -126,7 +127,8 @@ def processes() -> List[tuple]:
 def recorded_topics() -> List[str]:
     """Topics of this part the bag must hold."""
     return [f'{NS_WIPE}/{name}' for name in ('joint_states', 'constraint_state', FORCE_TOPIC,
-                                             VELOCITY_TOPIC, 'effort_commands')]
+                                             VELOCITY_TOPIC, 'effort_commands',
+                                             'hybrid_control_state')]
 
 
 class WipeNode(Node):
@@ -203,6 +205,9 @@ def samples_from_bag(messages, joint_names) -> Recorded:
         stamp = t_ns * 1e-9
         if topic == f'{NS_WIPE}/effort_commands':
             efforts.append(stamp)
+        elif topic == f'{NS_WIPE}/hybrid_control_state':
+            if _labelled(msg, 'status') != 0.0:  # saturated, held, halted or singular
+                spans.append((stamp, stamp))
         elif topic == f'{NS_WIPE}/joint_states':
             if len(msg.effort) and not any(msg.effort):
                 spans.append((stamp, stamp))  # the plant applied no effort: timed out
@@ -307,7 +312,8 @@ def table(results: dict) -> str:
     lines = [f'Wiping (Panda on the table z = {TABLE_Z} m, a circle of {RADIUS} m in '
              f'{PERIOD:g} s per turn, pressing {FORCES[0]:g} N then {FORCES[1]:g} N); '
              f'{results.get("interruptions", 0)} interruptions of the loop (an effort gap '
-             f'over {STALL:g} s, or none applied): not graded, nor {RECOVERY:g} s after.', '',
+             f'over {STALL:g} s, none applied, or the controller not ok): not graded, nor '
+             f'{RECOVERY:g} s after.', '',
              '| lambda_d [N] | graded | max abs(lambda - lambda_d) [N] | rms [N] | '
              'max relative |', '|---|---|---|---|---|']
     for value, f in results.get('force', {}).items():
