@@ -743,3 +743,25 @@ def test_rp_tracking_grades_a_position_reference_moving_with_v_d():
                             'tau1': 0.1, 'f2': 1.0}))
     tracking = rp_tracking(records, [])
     assert tracking.graded == 300 - 50 - 50  # the start, and y_r appearing at 1 s
+
+
+def test_wipe_references_trace_two_closed_turns_and_ramp_the_force():
+    from robotics2_ros.tools import wipe_demo
+    dt = 1e-3
+    times = np.arange(0.0, wipe_demo.play_seconds(), dt)
+    refs = [wipe_demo.references(t) for t in times]
+    force = np.array([f for f, _ in refs])
+    velocity = np.array([v for _, v in refs])
+    path = np.cumsum(velocity, axis=0) * dt
+    # The circle of the oracle: the hand starts on it, at its +x point, and comes back.
+    center = np.array([-wipe_demo.RADIUS, 0.0])
+    radius = np.linalg.norm(path[:, :2] - center, axis=1)
+    assert np.abs(radius - wipe_demo.RADIUS).max() < 1e-3
+    assert np.linalg.norm(path[-1]) < 1e-9 and np.all(velocity[:, 2] == 0.0)
+    angle = np.unwrap(np.arctan2(path[:, 1] - center[1], path[:, 0] - center[0]))
+    assert angle[-1] - angle[0] == pytest.approx(4.0 * math.pi, abs=1e-2)  # two turns
+    # Still while it settles, no step in v_d anywhere (half-cosine ramps).
+    assert np.all(velocity[times < wipe_demo.SETTLE] == 0.0)
+    assert np.abs(np.diff(velocity, axis=0)).max() / dt < 1.0  # m/s^2
+    assert force[0] == wipe_demo.FORCES[0] and force[-1] == wipe_demo.FORCES[1]
+    assert np.all(np.diff(force) >= 0.0)

@@ -292,11 +292,13 @@ def analyse(rec: Recorded) -> dict:
     positions = np.array(positions)
     moving = np.linalg.norm(rec.velocity, axis=1) > 0 if len(rec.velocity) else np.zeros(0)
     out['path'] = {'first': positions[0].tolist() if len(positions) else None}
+    played = np.zeros(len(rec.t), dtype=bool)
     if len(positions) and moving.any():
-        start = positions[int(np.searchsorted(rec.t, rec.t_velocity[np.argmax(moving)]))
-                          if len(rec.t) else 0]
-        center = start[:2] - np.array([RADIUS, 0.0])
         played = (rec.t >= rec.t_velocity[np.argmax(moving)]) & (rec.t <= rec.t_velocity[-1])
+    if played.any():
+        first = int(np.searchsorted(rec.t, rec.t_velocity[np.argmax(moving)]))
+        start = positions[min(first, len(positions) - 1)]
+        center = start[:2] - np.array([RADIUS, 0.0])
         radius = np.linalg.norm(positions[played, :2] - center, axis=1)
         out['path'].update(center=center.tolist(), min_radius=float(radius.min()),
                            max_radius=float(radius.max()),
