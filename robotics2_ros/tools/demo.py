@@ -390,6 +390,11 @@ class Demo:
                                                            'task_priority_controller')
                        and self._node_has(f'{ns}/joint_velocity_commands', 'arm_simulator'),
                        30.0, f'the plant and the controller in {namespace} to connect')
+        # The recorder finds new topics by discovery too: graded from the bag, the part must
+        # not start before it records the plants (1.4 s of 4 recorded once, in CI).
+        self._wait(lambda: all(self._recorder_has(limits_demo.joint_states_topic(name))
+                               for name in limits_demo.VARIANTS),
+                   30.0, "the recorder to subscribe to the joint-limit plants' joint_states")
         self._spin_for(0.5)
         duration = limits_demo.PLAY_SECONDS
         print(f'[demo] segment joint limits (sns and clamp, {limits_demo.LIMITED_JOINT} <= '
@@ -451,6 +456,9 @@ class Demo:
         failed = [f.result().message for f in futures if not f.result().success]
         if failed:
             raise DemoError(f'arm_simulator/reset failed: {failed}')
+        answered = time.monotonic()
+        self._wait(lambda: self.urdf_node.published_since(answered), 10.0,
+                   'the URDF plants to publish their reset state')
         duration = urdf_demo.PLAY_SECONDS
         print(f'[demo] segment urdf arms (Panda pose + posture, sns and clamp at '
               f"{urdf_demo.LIMITED_JOINT}'s limit, UR5 wrist singularity with robust and "

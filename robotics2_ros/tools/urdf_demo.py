@@ -30,6 +30,7 @@ from typing import Dict, List, Optional
 from geometry_msgs.msg import TwistStamped
 import numpy as np
 from rclpy.node import Node
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from robotics2_ros.core.arms.serial import rotation_vector
@@ -251,7 +252,23 @@ class UrdfNode(Node):
         # start just before the play, so the posture error starts where the table says.
         self.reset_clients = [self.create_client(Trigger, f'{namespace(name)}/arm_simulator/'
                                                  'reset') for name in NAMES]
+        # Receipt time [s, monotonic] of each plant's last joint_states: the play starts once
+        # every plant has published its state after the reset, so the bag's last state before
+        # the first twist is the start (a reset answered but not yet published left the
+        # state before it there, 0.26 rad of posture motion, in CI).
+        self.state_times = {name: -float('inf') for name in NAMES}
+        for name in NAMES:
+            self.create_subscription(JointState, joint_states_topic(name),
+                                     lambda _msg, n=name: self._on_state(n), 10)
         self.create_timer(1.0 / rate_hz, self._tick)
+
+    def _on_state(self, name):
+        import time
+        self.state_times[name] = time.monotonic()
+
+    def published_since(self, moment: float) -> bool:
+        """Tell whether every plant has published joint_states after ``moment`` (monotonic)."""
+        return all(t > moment for t in self.state_times.values())
 
     def ready(self) -> bool:
         """Tell whether every controller subscribes to its twist (and not the recorder alone)."""
